@@ -373,3 +373,118 @@ fn marginals_from_the_bayes_tree_match_the_batch_marginals() {
         );
     }
 }
+
+/// The factors of `factors` boxed for an update.
+fn boxed(factors: &[FactorKind]) -> Vec<Box<dyn GraphFactor>> {
+    factors
+        .iter()
+        .map(|k| from_kind(k, None).expect("valid"))
+        .collect()
+}
+
+#[test]
+fn deferred_updates_back_substitute_to_the_same_estimate() {
+    // Without relinearisation and with no wildfire cut-off, the estimate is
+    // the solution of the Bayes tree, however late the back-substitution.
+    let params = Isam2Params {
+        relinearize_skip: 0,
+        wildfire_threshold: 0.0,
+        ..Isam2Params::default()
+    };
+    for (seed, landmarks) in [(31, 0), (32, 6)] {
+        let world = random_world(seed, 30, 0.3, landmarks);
+        let mut eager = Isam2::new(params);
+        let mut deferred = Isam2::new(params);
+        for (k, step) in world.steps.iter().enumerate() {
+            let mut fresh = Values::new();
+            for kind in &step.factors {
+                for key in isam2_common::keys_of(kind) {
+                    if eager.estimate_of(key).is_none() && fresh.get(key).is_none() {
+                        let lookup = |q| fresh.get(q).copied().or_else(|| eager.estimate_of(q));
+                        let value = isam2_common::initial_value(kind, key, &lookup)
+                            .expect("an initial value");
+                        fresh.insert(key, value);
+                    }
+                }
+            }
+            eager
+                .update(boxed(&step.factors), &fresh, &[])
+                .expect("eager update");
+            let result = deferred
+                .update_deferred(boxed(&step.factors), &fresh, &[])
+                .expect("deferred update");
+            assert_eq!(result.variables_recomputed, 0, "nothing solved yet");
+            let expected = eager.calculate_estimate();
+            // A copy back-substituted, then the path of each variable alone.
+            let difference = max_difference(&expected, &deferred.calculate_estimate());
+            assert!(difference < 1e-10, "seed {seed}: {difference:e}");
+            for (key, value) in expected.iter() {
+                let single: Values = [(key, deferred.estimate_of(key).expect("known"))]
+                    .into_iter()
+                    .collect();
+                let reference: Values = [(key, *value)].into_iter().collect();
+                let difference = max_difference(&reference, &single);
+                assert!(difference < 1e-10, "seed {seed} {key:?}: {difference:e}");
+            }
+            if k % 7 == 6 {
+                assert!(deferred.update_delta() > 0);
+                assert_eq!(deferred.update_delta(), 0, "already up to date");
+                let difference = max_difference(&expected, &deferred.calculate_estimate());
+                assert!(difference < 1e-10, "seed {seed}: {difference:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_failed_deferred_check_leaves_the_pending_back_substitution_pending() {
+    let params = Isam2Params {
+        relinearize_skip: 2,
+        ..Isam2Params::default()
+    };
+    let world = random_world(33, 6, 0.0, 0);
+    let mut isam = Isam2::new(params);
+    let first = &world.steps[0].factors;
+    let mut fresh = Values::new();
+    for kind in first {
+        for key in isam2_common::keys_of(kind) {
+            if fresh.get(key).is_none() {
+                let lookup = |q| fresh.get(q).copied();
+                let value =
+                    isam2_common::initial_value(kind, key, &lookup).expect("an initial value");
+                fresh.insert(key, value);
+            }
+        }
+    }
+    isam.update_deferred(boxed(first), &fresh, &[])
+        .expect("first update");
+    let before = isam.calculate_estimate();
+    let delta_before: Vec<Vec<f64>> = before
+        .iter()
+        .map(|(k, _)| isam.delta_of(k).expect("known").to_vec())
+        .collect();
+    // The second update is a relinearisation check; its factor names a
+    // variable that exists nowhere, so it fails before changing anything.
+    let orphan = FactorKind::Prior2 {
+        var: X(999),
+        z: diptych_geometry::Se2::identity(),
+        information: nalgebra::Matrix3::identity(),
+    };
+    let error = isam
+        .update_deferred(boxed(&[orphan]), &Values::new(), &[])
+        .expect_err("missing variable");
+    assert!(matches!(
+        error,
+        Isam2Error::Smoother(SmootherError::MissingVariable { .. })
+    ));
+    assert_eq!(isam.calculate_estimate(), before);
+    let delta_after: Vec<Vec<f64>> = before
+        .iter()
+        .map(|(k, _)| isam.delta_of(k).expect("known").to_vec())
+        .collect();
+    assert_eq!(delta_after, delta_before);
+    assert!(
+        isam.update_delta() > 0,
+        "the back-substitution is still due"
+    );
+}

@@ -41,13 +41,14 @@ pub(crate) fn partial_cholesky(
 }
 
 /// Columns eliminated together: a scalar factorisation of the panel, then
-/// one matrix product for the trailing update.
+/// one pass over the trailing lower triangle for the update.
 const PANEL_WIDTH: usize = 32;
 
 /// Eliminates the columns `a..b` of `m`, whose columns before `a` are
 /// eliminated already: factors the panel's diagonal block (regularising
 /// pivots against the `original` diagonal), solves the rows below it, and
-/// subtracts the panel's outer product from the trailing block.
+/// subtracts the panel's outer product from the lower triangle of the
+/// trailing block.
 fn eliminate_panel(
     m: &mut DMatrix<f64>,
     eta: &mut DVector<f64>,
@@ -111,11 +112,56 @@ fn eliminate_panel(
             *r -= l * d;
         }
     }
-    let t = n - b;
-    let panel = m.view((b, a), (t, b - a)).clone_owned();
-    let panel_t = panel.transpose();
-    m.view_mut((b, b), (t, t)).gemm(-1.0, &panel, &panel_t, 1.0);
+    subtract_panel_outer_product(data, n, a, b);
     regularized
+}
+
+/// Subtracts `P P^T` from the lower triangle of the trailing block (rows
+/// and columns `b..n`) of the column-major `n x n` matrix `data`, where `P`
+/// is the block of rows `b..n` and columns `a..b`. Each trailing column is
+/// updated by eight panel columns at a time (then four, two, one), so that
+/// it is loaded and stored once per eight.
+fn subtract_panel_outer_product(data: &mut [f64], n: usize, a: usize, b: usize) {
+    for j in b..n {
+        let (head, tail) = data.split_at_mut(j * n);
+        let target = &mut tail[j..n];
+        let len = n - j;
+        let column = |p: usize| &head[p * n + j..p * n + j + len];
+        let mut p = a;
+        while p + 8 <= b {
+            let c: [&[f64]; 8] = std::array::from_fn(|k| column(p + k));
+            let l: [f64; 8] = std::array::from_fn(|k| c[k][0]);
+            for i in 0..len {
+                let lower = l[0] * c[0][i] + l[1] * c[1][i] + l[2] * c[2][i] + l[3] * c[3][i];
+                let upper = l[4] * c[4][i] + l[5] * c[5][i] + l[6] * c[6][i] + l[7] * c[7][i];
+                target[i] -= lower + upper;
+            }
+            p += 8;
+        }
+        while p + 4 <= b {
+            let (c0, c1, c2, c3) = (column(p), column(p + 1), column(p + 2), column(p + 3));
+            let (l0, l1, l2, l3) = (c0[0], c1[0], c2[0], c3[0]);
+            for i in 0..len {
+                target[i] -= l0 * c0[i] + l1 * c1[i] + l2 * c2[i] + l3 * c3[i];
+            }
+            p += 4;
+        }
+        if p + 2 <= b {
+            let (c0, c1) = (column(p), column(p + 1));
+            let (l0, l1) = (c0[0], c1[0]);
+            for i in 0..len {
+                target[i] -= l0 * c0[i] + l1 * c1[i];
+            }
+            p += 2;
+        }
+        if p < b {
+            let c = column(p);
+            let l = c[0];
+            for (t, x) in target.iter_mut().zip(c) {
+                *t -= l * x;
+            }
+        }
+    }
 }
 
 /// Solves `L^T x = b` in place for the lower-triangular `l` (top-left
@@ -126,11 +172,7 @@ pub(crate) fn solve_upper_transposed(l: &DMatrix<f64>, b: &mut [f64]) {
     let data = l.as_slice();
     for i in (0..n).rev() {
         let col = &data[i * rows..i * rows + n];
-        let s: f64 = col[i + 1..]
-            .iter()
-            .zip(&b[i + 1..])
-            .map(|(a, x)| a * x)
-            .sum();
+        let s = dot(&col[i + 1..], &b[i + 1..]);
         b[i] = (b[i] - s) / col[i];
     }
 }
@@ -150,22 +192,55 @@ pub(crate) fn lower_inverse(l: &DMatrix<f64>, n: usize) -> DMatrix<f64> {
     inv
 }
 
-/// The symmetric matrix of the lower triangle of the trailing block of `m`
-/// from row and column `f`.
-pub(crate) fn trailing_symmetric(m: &DMatrix<f64>, f: usize) -> DMatrix<f64> {
-    let s = m.nrows() - f;
-    DMatrix::from_fn(s, s, |i, j| {
-        if i >= j {
-            m[(f + i, f + j)]
-        } else {
-            m[(f + j, f + i)]
+/// `sum a_i b_i` over the common length, with four partial sums (the
+/// order of the additions differs from a left-to-right sum).
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut s = [0.0; 4];
+    let mut chunks_a = a.chunks_exact(4);
+    let mut chunks_b = b.chunks_exact(4);
+    for (x, y) in (&mut chunks_a).zip(&mut chunks_b) {
+        for k in 0..4 {
+            s[k] += x[k] * y[k];
         }
-    })
+    }
+    let tail: f64 = chunks_a
+        .remainder()
+        .iter()
+        .zip(chunks_b.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    (s[0] + s[2]) + (s[1] + s[3]) + tail
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The symmetric matrix of the lower triangle of the trailing block of `m`
+    /// from row and column `f`.
+    fn trailing_symmetric(m: &DMatrix<f64>, f: usize) -> DMatrix<f64> {
+        let s = m.nrows() - f;
+        DMatrix::from_fn(s, s, |i, j| {
+            if i >= j {
+                m[(f + i, f + j)]
+            } else {
+                m[(f + j, f + i)]
+            }
+        })
+    }
+
+    #[test]
+    fn dot_sums_every_product() {
+        for n in 0..11 {
+            let a: Vec<f64> = (0..n).map(|i| i as f64 + 0.5).collect();
+            let b: Vec<f64> = (0..n).map(|i| 2.0 - i as f64).collect();
+            let expected: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert!((dot(&a, &b) - expected).abs() < 1e-12);
+        }
+        assert_eq!(dot(&[1.0, 2.0, 3.0], &[1.0]), 1.0);
+    }
 
     fn spd(n: usize) -> DMatrix<f64> {
         let a = DMatrix::from_fn(n + 2, n, |i, j| {

@@ -1,7 +1,7 @@
 //! The iSAM2 estimator: variables, factors, linearisation point, `delta`
 //! and the Bayes tree, and the update that keeps them consistent.
 
-use super::linear_factor::{HessianFactor, linearize};
+use super::linear_factor::{HessianFactor, linearize, linearize_into};
 use super::tree::{BayesTree, NONE, TopProblem};
 use super::{Isam2Error, Isam2Params, UpdateResult};
 use crate::error::{FactorRef, SmootherError};
@@ -39,6 +39,11 @@ pub struct Isam2 {
     moved: Vec<bool>,
     updates: usize,
     generation: u64,
+    /// The last generation whose cliques `delta` accounts for (`delta` is
+    /// up to date when it equals `generation`).
+    solved: u64,
+    /// Working space for the numbers of the factors an update relinearises.
+    numbers: Vec<f64>,
     live_factors: usize,
 }
 
@@ -46,9 +51,14 @@ pub struct Isam2 {
 struct Plan {
     new_vars: usize,
     relinearized: Vec<usize>,
+    /// The linearisation point with the relinearised variables moved
+    /// (`None` if none is).
+    theta: Option<Values>,
     new_vars_of_factors: Vec<Vec<usize>>,
     new_linear: Vec<Option<HessianFactor>>,
-    relinearized_factors: Vec<(usize, Option<HessianFactor>)>,
+    /// The factors relinearised: index, first entry of its numbers (see
+    /// [`linearize_into`]) in the numbers buffer, and cost.
+    relinearized_factors: Vec<(usize, usize, f64)>,
 }
 
 impl Isam2 {
@@ -67,6 +77,8 @@ impl Isam2 {
             moved: Vec::new(),
             updates: 0,
             generation: 0,
+            solved: 0,
+            numbers: Vec::new(),
             live_factors: 0,
         }
     }
@@ -96,9 +108,27 @@ impl Isam2 {
 
     /// Adds `new_factors` over existing variables and those of `new_values`,
     /// removes the factors `remove_factor_indices`, and updates the Bayes
-    /// tree and the estimate (GTSAM's `ISAM2::update`). On error nothing
-    /// changes.
+    /// tree and the estimate (GTSAM's `ISAM2::update` followed by a
+    /// back-substitution). On error nothing changes.
     pub fn update(
+        &mut self,
+        new_factors: Vec<Box<dyn GraphFactor>>,
+        new_values: &Values,
+        remove_factor_indices: &[usize],
+    ) -> Result<UpdateResult, Isam2Error> {
+        let mut result = self.update_deferred(new_factors, new_values, remove_factor_indices)?;
+        result.variables_recomputed += self.update_delta();
+        Ok(result)
+    }
+
+    /// [`Isam2::update`] without the final back-substitution, as GTSAM's
+    /// `ISAM2::update` does it: `delta` is brought up to date only at the
+    /// next relinearisation check (before the check) or by
+    /// [`Isam2::update_delta`]. Until then [`Isam2::delta_of`] gives the
+    /// step as of the last back-substitution, while
+    /// [`Isam2::calculate_estimate`] and [`Isam2::estimate_of`]
+    /// back-substitute on a copy. On error nothing changes.
+    pub fn update_deferred(
         &mut self,
         new_factors: Vec<Box<dyn GraphFactor>>,
         new_values: &Values,
@@ -107,10 +137,37 @@ impl Isam2 {
         self.update_with(new_factors, new_values, remove_factor_indices, false)
     }
 
-    /// Relinearises every variable at the current estimate and re-eliminates
-    /// the whole tree: one Gauss-Newton iteration on the whole graph.
+    /// Brings `delta` up to date with the Bayes tree: the wildfire
+    /// back-substitution from the roots through every clique built since
+    /// the last one (nothing if `delta` is up to date). Returns the number
+    /// of variables solved.
+    pub fn update_delta(&mut self) -> usize {
+        if self.solved == self.generation {
+            return 0;
+        }
+        let mut moved = Vec::new();
+        let solved = self.tree.back_substitute(
+            &mut self.delta,
+            &self.offsets,
+            self.solved,
+            self.params.wildfire_threshold,
+            false,
+            &mut moved,
+        );
+        for v in moved {
+            self.moved[v] = true;
+        }
+        self.solved = self.generation;
+        solved
+    }
+
+    /// Relinearises every variable at the current estimate, re-eliminates
+    /// the whole tree and back-substitutes: one Gauss-Newton iteration on
+    /// the whole graph.
     pub fn relinearize_all(&mut self) -> Result<UpdateResult, Isam2Error> {
-        self.update_with(Vec::new(), &Values::new(), &[], true)
+        let mut result = self.update_with(Vec::new(), &Values::new(), &[], true)?;
+        result.variables_recomputed += self.update_delta();
+        Ok(result)
     }
 
     fn update_with(
@@ -125,16 +182,37 @@ impl Isam2 {
         let check = force_relinearization
             || (self.params.relinearize_skip > 0
                 && (self.updates + 1).is_multiple_of(self.params.relinearize_skip));
+        let stale = check && self.solved != self.generation;
+        let saved = stale.then(|| (self.delta.clone(), self.moved.clone(), self.solved));
+        let recomputed = if stale { self.update_delta() } else { 0 };
+        let mut numbers = std::mem::take(&mut self.numbers);
+        numbers.clear();
         let plan = self.plan(
             &new_factors,
             new_values,
             remove,
             check,
             force_relinearization,
-        )?;
+            &mut numbers,
+        );
+        let plan = match plan {
+            Ok(plan) => plan,
+            Err(e) => {
+                self.numbers = numbers;
+                if let Some((delta, moved, solved)) = saved {
+                    self.delta = delta;
+                    self.moved = moved;
+                    self.solved = solved;
+                }
+                return Err(e.into());
+            }
+        };
         self.updates += 1;
         self.generation += 1;
-        Ok(self.commit(new_factors, new_values, remove, plan, check))
+        let mut result = self.commit(new_factors, new_values, remove, plan, &numbers, check);
+        self.numbers = numbers;
+        result.variables_recomputed = recomputed;
+        Ok(result)
     }
 
     fn check_new_values(&self, new_values: &Values) -> Result<(), Isam2Error> {
@@ -213,7 +291,7 @@ impl Isam2 {
                         .exceeded(self.theta.at(v), self.delta_of_var(v))
             })
             .collect();
-        for f in self.badly_modelled_factors()? {
+        for f in self.badly_modelled_factors(&marked)? {
             if let Some(linear) = self.factors[f].as_ref().and_then(|e| e.linear.as_ref()) {
                 for &v in &linear.vars {
                     marked[v] = true;
@@ -225,8 +303,9 @@ impl Isam2 {
 
     /// The factors on a variable whose `delta` moved since the last check
     /// whose cost at the estimate differs from their model by more than
-    /// the model error threshold.
-    fn badly_modelled_factors(&self) -> Result<Vec<usize>, SmootherError> {
+    /// the model error threshold. Factors whose free variables are all
+    /// `marked` already are not evaluated: they could mark nothing more.
+    fn badly_modelled_factors(&self, marked: &[bool]) -> Result<Vec<usize>, SmootherError> {
         let threshold = self.params.model_error_threshold;
         if threshold <= 0.0 || !self.moved.iter().any(|&m| m) {
             return Ok(Vec::new());
@@ -234,11 +313,21 @@ impl Isam2 {
         let mut candidates: Vec<usize> = (0..self.theta.len())
             .filter(|&v| self.moved[v])
             .flat_map(|v| self.var_factors[v].iter().copied())
+            .filter(|&f| {
+                self.factors[f]
+                    .as_ref()
+                    .and_then(|e| e.linear.as_ref())
+                    .is_some_and(|l| l.vars.iter().any(|&v| !marked[v]))
+            })
             .collect();
+        if candidates.is_empty() {
+            return Ok(Vec::new());
+        }
         candidates.sort_unstable();
         candidates.dedup();
         let estimate = self.calculate_estimate();
         let mut residual = Vec::new();
+        let mut dx = Vec::new();
         let mut bad = Vec::new();
         for f in candidates {
             let Some(entry) = &self.factors[f] else {
@@ -260,7 +349,7 @@ impl Isam2 {
                     var: entry.factor.keys()[k],
                 })?;
             let actual = entry.factor.cost_from_whitened(&residual);
-            let model = linear.model_cost(&self.delta, &self.offsets);
+            let model = linear.model_cost(&self.delta, &self.offsets, &mut dx);
             if !actual.is_finite() || (actual - model).abs() > threshold {
                 bad.push(f);
             }
@@ -279,6 +368,7 @@ impl Isam2 {
         remove: &[usize],
         check: bool,
         force: bool,
+        numbers: &mut Vec<f64>,
     ) -> Result<Plan, SmootherError> {
         let n = self.theta.len();
         let relinearized = if check {
@@ -300,16 +390,7 @@ impl Isam2 {
             }
         };
         let is_free = |v: usize| v >= n || !self.fixed[v];
-        let linearize_at = |factor: &dyn GraphFactor, vars: &[usize], index: usize| {
-            let point: Values = factor
-                .keys()
-                .iter()
-                .zip(vars)
-                .map(|(&k, &v)| (k, point_of(v)))
-                .collect();
-            let free: Vec<bool> = vars.iter().map(|&v| is_free(v)).collect();
-            linearize(factor, &point, vars, &free, FactorRef { index, line: None })
-        };
+        let mut scratch = Vec::new();
         let mut new_vars_of_factors = Vec::with_capacity(new_factors.len());
         let mut new_linear = Vec::with_capacity(new_factors.len());
         for (i, factor) in new_factors.iter().enumerate() {
@@ -332,25 +413,64 @@ impl Isam2 {
                     var: factor.keys()[k],
                 });
             }
-            new_linear.push(linearize_at(factor.as_ref(), &vars, index)?);
+            let free: Vec<bool> = vars.iter().map(|&v| is_free(v)).collect();
+            new_linear.push(linearize(
+                factor.as_ref(),
+                &point,
+                &slots,
+                &vars,
+                &free,
+                FactorRef { index, line: None },
+                &mut scratch,
+            )?);
             new_vars_of_factors.push(vars);
         }
         let mut relinearized_factors = Vec::new();
-        let mut seen = std::collections::HashSet::new();
-        for &v in &relinearized {
-            for &f in &self.var_factors[v] {
-                if remove.contains(&f) || !seen.insert(f) {
-                    continue;
-                }
-                if let Some(entry) = &self.factors[f] {
-                    relinearized_factors
-                        .push((f, linearize_at(entry.factor.as_ref(), &entry.vars, f)?));
+        let theta = if relinearized.is_empty() {
+            None
+        } else {
+            let mut theta = self.theta.clone();
+            for &v in &relinearized {
+                theta.set_at(v, point_of(v));
+            }
+            Some(theta)
+        };
+        if let Some(theta) = &theta {
+            let mut seen = vec![false; self.factors.len()];
+            let mut free = Vec::new();
+            for &v in &relinearized {
+                for &f in &self.var_factors[v] {
+                    if seen[f] || remove.contains(&f) {
+                        continue;
+                    }
+                    seen[f] = true;
+                    if let Some(entry) = &self.factors[f] {
+                        free.clear();
+                        free.extend(entry.vars.iter().map(|&v| is_free(v)));
+                        let start = numbers.len();
+                        let cost = linearize_into(
+                            entry.factor.as_ref(),
+                            theta,
+                            &entry.vars,
+                            &free,
+                            FactorRef {
+                                index: f,
+                                line: None,
+                            },
+                            &mut scratch,
+                            numbers,
+                        )?;
+                        if let Some(cost) = cost {
+                            relinearized_factors.push((f, start, cost));
+                        }
+                    }
                 }
             }
         }
         Ok(Plan {
             new_vars: new_values.len(),
             relinearized,
+            theta,
             new_vars_of_factors,
             new_linear,
             relinearized_factors,
@@ -376,9 +496,13 @@ impl Isam2 {
         new_values: &Values,
         remove: &[usize],
         plan: Plan,
+        numbers: &[f64],
         checked: bool,
     ) -> UpdateResult {
         let first_new = self.theta.len();
+        if let Some(theta) = plan.theta {
+            self.theta = theta;
+        }
         for (key, value) in new_values.iter() {
             self.push_variable(key, *value, false);
         }
@@ -386,10 +510,7 @@ impl Isam2 {
         let mut affected = vec![false; n];
         let mut last = vec![false; n];
         for &v in &plan.relinearized {
-            let (o, e) = (self.offsets[v], self.offsets[v + 1]);
-            let moved = retract(self.theta.at(v), &self.delta[o..e]);
-            self.theta.set_at(v, moved);
-            self.delta[o..e].fill(0.0);
+            self.delta[self.offsets[v]..self.offsets[v + 1]].fill(0.0);
             affected[v] = true;
         }
         affected[first_new..].fill(true);
@@ -404,9 +525,11 @@ impl Isam2 {
             }
         }
         let factors_linearized = plan.relinearized_factors.len() + new_factors.len();
-        for (index, linear) in plan.relinearized_factors {
+        for (index, start, cost) in plan.relinearized_factors {
             if let Some(entry) = self.factors[index].as_mut() {
-                entry.linear = linear;
+                if let Some(linear) = entry.linear.as_mut() {
+                    linear.assign(&numbers[start..], cost);
+                }
                 for &v in &entry.vars {
                     affected[v] = true;
                 }
@@ -447,8 +570,8 @@ impl Isam2 {
         result
     }
 
-    /// Removes the top of the tree above the `affected` variables,
-    /// re-eliminates it, and back-substitutes.
+    /// Removes the top of the tree above the `affected` variables and
+    /// re-eliminates it.
     fn rebuild_top(&mut self, affected: &[bool], last: &[bool]) -> UpdateResult {
         let affected_vars: Vec<usize> = (0..affected.len()).filter(|&v| affected[v]).collect();
         let (mut top_vars, orphans) = self.tree.remove_top(&affected_vars);
@@ -464,17 +587,18 @@ impl Isam2 {
         for &v in &top_vars {
             in_top[v] = true;
         }
-        let mut factor_indices: Vec<usize> = top_vars
-            .iter()
-            .flat_map(|&v| self.var_factors[v].iter().copied())
-            .collect();
-        factor_indices.sort_unstable();
-        factor_indices.dedup();
-        let factors: Vec<&HessianFactor> = factor_indices
-            .iter()
-            .filter_map(|&f| self.factors[f].as_ref().and_then(|e| e.linear.as_ref()))
-            .filter(|l| l.vars.iter().all(|&v| in_top[v]))
-            .collect();
+        // Each factor once: from the first of its (free) variables.
+        let mut factors: Vec<&HessianFactor> = Vec::new();
+        for &v in &top_vars {
+            for &f in &self.var_factors[v] {
+                if let Some(linear) = self.factors[f].as_ref().and_then(|e| e.linear.as_ref())
+                    && linear.vars[0] == v
+                    && linear.vars.iter().all(|&u| in_top[u])
+                {
+                    factors.push(linear);
+                }
+            }
+        }
         let top = TopProblem {
             vars: top_vars,
             factors,
@@ -483,25 +607,10 @@ impl Isam2 {
         let eliminated = self
             .tree
             .eliminate_top(&top, &self.dims, last, self.generation);
-        let orphans = top.orphans.len();
-        let variables_reeliminated = top.vars.len();
-        let mut moved = Vec::new();
-        let variables_recomputed = self.tree.back_substitute(
-            &mut self.delta,
-            &self.offsets,
-            self.generation,
-            self.params.wildfire_threshold,
-            false,
-            &mut moved,
-        );
-        for v in moved {
-            self.moved[v] = true;
-        }
         UpdateResult {
-            variables_reeliminated,
+            variables_reeliminated: top.vars.len(),
             cliques_reeliminated: eliminated.cliques,
-            orphans,
-            variables_recomputed,
+            orphans: top.orphans.len(),
             cliques: self.tree.len(),
             regularized: eliminated
                 .regularized
@@ -512,9 +621,23 @@ impl Isam2 {
         }
     }
 
-    /// The current estimate `theta (+) delta` of every variable.
+    /// The current estimate `theta (+) delta` of every variable, with
+    /// `delta` brought up to date (on a copy if it is not, see
+    /// [`Isam2::update_deferred`]).
     pub fn calculate_estimate(&self) -> Values {
-        self.estimate_with(&self.delta)
+        if self.solved == self.generation {
+            return self.estimate_with(&self.delta);
+        }
+        let mut delta = self.delta.clone();
+        self.tree.back_substitute(
+            &mut delta,
+            &self.offsets,
+            self.solved,
+            self.params.wildfire_threshold,
+            false,
+            &mut Vec::new(),
+        );
+        self.estimate_with(&delta)
     }
 
     /// The estimate after a full back-substitution (no wildfire cut-off),
@@ -524,7 +647,7 @@ impl Isam2 {
         self.tree.back_substitute(
             &mut delta,
             &self.offsets,
-            self.generation,
+            self.solved,
             0.0,
             true,
             &mut Vec::new(),
@@ -542,14 +665,21 @@ impl Isam2 {
         values
     }
 
-    /// The current estimate of `key`.
+    /// The current estimate of `key`. When `delta` is not up to date (see
+    /// [`Isam2::update_deferred`]), the cliques on the path from its root to
+    /// the clique of `key` are back-substituted for it (on a copy, without
+    /// the wildfire cut-off).
     pub fn estimate_of(&self, key: VarId) -> Option<Value> {
         let v = self.theta.slot(key)?;
-        Some(if self.fixed[v] {
-            *self.theta.at(v)
-        } else {
-            retract(self.theta.at(v), self.delta_of_var(v))
-        })
+        if self.fixed[v] {
+            return Some(*self.theta.at(v));
+        }
+        if self.solved != self.generation
+            && let Some(delta) = self.tree.path_delta(v, &self.dims)
+        {
+            return Some(retract(self.theta.at(v), &delta));
+        }
+        Some(retract(self.theta.at(v), self.delta_of_var(v)))
     }
 
     /// The linearisation point `theta` of every variable.
@@ -557,7 +687,8 @@ impl Isam2 {
         &self.theta
     }
 
-    /// The tangent step `delta` of `key` from its linearisation point.
+    /// The tangent step `delta` of `key` from its linearisation point, as
+    /// of the last back-substitution.
     pub fn delta_of(&self, key: VarId) -> Option<&[f64]> {
         self.theta.slot(key).map(|v| self.delta_of_var(v))
     }

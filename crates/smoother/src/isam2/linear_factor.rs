@@ -1,5 +1,6 @@
 //! Linearised factors in information form.
 
+use super::dense::dot;
 use crate::error::{FactorRef, SmootherError};
 use crate::factor::{EvalError, GraphFactor};
 use crate::values::Values;
@@ -24,6 +25,17 @@ pub(crate) struct HessianFactor {
 }
 
 impl HessianFactor {
+    /// Replaces the numbers by those [`linearize_into`] wrote at the start
+    /// of `numbers` for the same factor and free keys, and the cost.
+    pub fn assign(&mut self, numbers: &[f64], cost: f64) {
+        let n = self.info.nrows();
+        self.info.as_mut_slice().copy_from_slice(&numbers[..n * n]);
+        self.eta
+            .as_mut_slice()
+            .copy_from_slice(&numbers[n * n..n * (n + 1)]);
+        self.cost = cost;
+    }
+
     /// The block rows of `vars[k]`.
     pub fn block(&self, k: usize) -> (usize, usize) {
         let end = self
@@ -36,41 +48,92 @@ impl HessianFactor {
 
     /// The quadratic model of the factor's cost at the tangent step
     /// `delta` of its variables (`offsets[v]` is the first entry of
-    /// variable `v` in `delta`): `cost - eta^T dx + 0.5 dx^T H dx`.
-    pub fn model_cost(&self, delta: &[f64], offsets: &[usize]) -> f64 {
-        let dx = DVector::from_iterator(
-            self.info.nrows(),
-            self.vars.iter().flat_map(|&v| {
-                let o = offsets[v];
-                delta[o..offsets[v + 1]].iter().copied()
-            }),
-        );
-        self.cost - self.eta.dot(&dx) + 0.5 * dx.dot(&(&self.info * &dx))
+    /// variable `v` in `delta`): `cost - eta^T dx + 0.5 dx^T H dx`. `dx`
+    /// is scratch space.
+    pub fn model_cost(&self, delta: &[f64], offsets: &[usize], dx: &mut Vec<f64>) -> f64 {
+        dx.clear();
+        for &v in &self.vars {
+            dx.extend_from_slice(&delta[offsets[v]..offsets[v + 1]]);
+        }
+        let n = dx.len();
+        let info = self.info.as_slice();
+        // dx^T H dx from the lower triangle (half the reads).
+        let quadratic: f64 = (0..n)
+            .map(|j| {
+                let below = dot(&info[j * n + j + 1..(j + 1) * n], &dx[j + 1..]);
+                dx[j] * (info[j * n + j] * dx[j] + 2.0 * below)
+            })
+            .sum();
+        self.cost - dot(self.eta.as_slice(), dx) + 0.5 * quadratic
     }
 }
 
-/// Linearises `factor` at `point` (which holds exactly the factor's keys,
-/// in key order, at slots `0..k`), keeping the blocks of the keys whose
-/// `free` flag is set; `vars` are the estimator's indices of the keys.
-/// `None` when no key is free.
+/// Linearises `factor` at `point`, where its keys are at `slots`, keeping
+/// the blocks of the keys whose `free` flag is set; `vars` are the
+/// estimator's indices of the keys. `None` when no key is free. `scratch`
+/// is working space.
 pub(crate) fn linearize(
     factor: &dyn GraphFactor,
     point: &Values,
+    slots: &[usize],
     vars: &[usize],
     free: &[bool],
     origin: FactorRef,
+    scratch: &mut Vec<f64>,
 ) -> Result<Option<HessianFactor>, SmootherError> {
+    let mut numbers = Vec::new();
+    let Some(cost) = linearize_into(factor, point, slots, free, origin, scratch, &mut numbers)?
+    else {
+        return Ok(None);
+    };
+    let mut kept_vars = Vec::with_capacity(vars.len());
+    let mut offsets = Vec::with_capacity(vars.len());
+    let mut kept = 0;
+    for ((&v, &dim), _) in vars
+        .iter()
+        .zip(factor.key_dims())
+        .zip(free)
+        .filter(|(_, free)| **free)
+    {
+        offsets.push(kept);
+        kept_vars.push(v);
+        kept += dim;
+    }
+    let eta = DVector::from_column_slice(&numbers[kept * kept..]);
+    numbers.truncate(kept * kept);
+    Ok(Some(HessianFactor {
+        vars: kept_vars,
+        offsets,
+        info: DMatrix::from_vec(kept, kept, numbers),
+        eta,
+        cost,
+    }))
+}
+
+/// The numbers of [`linearize`]: appends to `out` the information matrix
+/// over the free keys (column-major) and then the information vector, and
+/// returns the factor's cost at `point` (`None`, appending nothing, when no
+/// key is free).
+pub(crate) fn linearize_into(
+    factor: &dyn GraphFactor,
+    point: &Values,
+    slots: &[usize],
+    free: &[bool],
+    origin: FactorRef,
+    scratch: &mut Vec<f64>,
+    out: &mut Vec<f64>,
+) -> Result<Option<f64>, SmootherError> {
     if !free.iter().any(|&f| f) {
         return Ok(None);
     }
     let rows = factor.residual_dim();
     let dims = factor.key_dims();
     let cols: usize = dims.iter().sum();
-    let slots: Vec<usize> = (0..vars.len()).collect();
-    let mut residual = vec![0.0; rows];
-    let mut jacobian = vec![0.0; rows * cols];
+    scratch.clear();
+    scratch.resize(rows * (cols + 1), 0.0);
+    let (residual, jacobian) = scratch.split_at_mut(rows);
     factor
-        .linearize(point, &slots, &mut residual, &mut jacobian)
+        .linearize(point, slots, residual, jacobian)
         .map_err(|EvalError::WrongType(k)| SmootherError::TypeMismatch {
             factor: origin,
             var: factor.keys()[k],
@@ -89,28 +152,181 @@ pub(crate) fn linearize(
         });
     }
     let weight = factor.kernel().map_or(1.0, |k| k.weight(e2));
-    let mut kept_vars = Vec::new();
-    let mut offsets = Vec::new();
-    let mut kept_cols = Vec::new();
+    let mut kept = 0;
     let mut col = 0;
-    for (k, &dim) in dims.iter().enumerate() {
-        if free[k] {
-            offsets.push(kept_cols.len());
-            kept_vars.push(vars[k]);
-            kept_cols.extend(col..col + dim);
+    for (&dim, &is_free) in dims.iter().zip(free) {
+        if is_free {
+            jacobian.copy_within(col * rows..(col + dim) * rows, kept * rows);
+            kept += dim;
         }
         col += dim;
     }
-    let full = DMatrix::from_column_slice(rows, cols, &jacobian);
-    let j = full.select_columns(&kept_cols);
-    let r = DVector::from_vec(residual);
-    let info = j.tr_mul(&j) * weight;
-    let eta = -(j.tr_mul(&r) * weight);
-    Ok(Some(HessianFactor {
-        vars: kept_vars,
-        offsets,
-        info,
-        eta,
-        cost: factor.cost_from_whitened(r.as_slice()),
-    }))
+    let column = |c: usize| &jacobian[c * rows..(c + 1) * rows];
+    let start = out.len();
+    out.resize(start + kept * (kept + 1), 0.0);
+    let (info, eta) = out[start..].split_at_mut(kept * kept);
+    for b in 0..kept {
+        for a in b..kept {
+            let h = weight * dot(column(a), column(b));
+            info[b * kept + a] = h;
+            info[a * kept + b] = h;
+        }
+    }
+    for (a, e) in eta.iter_mut().enumerate() {
+        *e = -weight * dot(column(a), residual);
+    }
+    Ok(Some(factor.cost_from_whitened(residual)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::from_kind;
+    use diptych_datasets::{FactorKind, Value, VarId};
+    use diptych_geometry::Se2;
+    use nalgebra::Matrix3;
+
+    fn between() -> (Box<dyn GraphFactor>, Values) {
+        let kind = FactorKind::Between2 {
+            from: VarId::Pose(0),
+            to: VarId::Pose(1),
+            z: Se2::new(1.0, 0.2, 0.3),
+            information: Matrix3::new(40.0, 2.0, 1.0, 2.0, 30.0, 0.5, 1.0, 0.5, 90.0),
+        };
+        let values: Values = [
+            (VarId::Pose(0), Value::Pose2(Se2::new(0.1, -0.2, 0.05))),
+            (VarId::Pose(1), Value::Pose2(Se2::new(1.3, 0.1, 0.4))),
+        ]
+        .into_iter()
+        .collect();
+        (from_kind(&kind, None).expect("valid"), values)
+    }
+
+    fn origin() -> FactorRef {
+        FactorRef {
+            index: 0,
+            line: None,
+        }
+    }
+
+    #[test]
+    fn the_model_cost_is_the_squared_linearised_residual() {
+        let (factor, values) = between();
+        let linear = linearize(
+            factor.as_ref(),
+            &values,
+            &[0, 1],
+            &[4, 7],
+            &[true, true],
+            origin(),
+            &mut Vec::new(),
+        )
+        .expect("linearised")
+        .expect("free");
+        let mut residual = vec![0.0; 3];
+        let mut jacobian = vec![0.0; 18];
+        factor
+            .linearize(&values, &[0, 1], &mut residual, &mut jacobian)
+            .expect("typed");
+        let j = DMatrix::from_column_slice(3, 6, &jacobian);
+        let r = DVector::from_column_slice(&residual);
+        let mut delta = vec![0.0; 8 * 3];
+        let steps = [0.01, -0.02, 0.03, -0.015, 0.005, 0.02];
+        delta[12..15].copy_from_slice(&steps[..3]);
+        delta[21..24].copy_from_slice(&steps[3..]);
+        let offsets: Vec<usize> = (0..=8).map(|v| 3 * v).collect();
+        let dx = DVector::from_column_slice(&steps);
+        let expected = 0.5 * (&r + &j * &dx).norm_squared();
+        let model = linear.model_cost(&delta, &offsets, &mut Vec::new());
+        assert!((model - expected).abs() < 1e-12 * expected.max(1.0));
+        assert!((linear.info.clone() - j.tr_mul(&j)).norm() < 1e-10);
+        assert!((linear.eta.clone() + j.tr_mul(&r)).norm() < 1e-10);
+    }
+
+    #[test]
+    fn a_fixed_key_keeps_only_the_free_block() {
+        let (factor, values) = between();
+        let full = linearize(
+            factor.as_ref(),
+            &values,
+            &[0, 1],
+            &[4, 7],
+            &[true, true],
+            origin(),
+            &mut Vec::new(),
+        )
+        .expect("linearised")
+        .expect("free");
+        let partial = linearize(
+            factor.as_ref(),
+            &values,
+            &[0, 1],
+            &[4, 7],
+            &[false, true],
+            origin(),
+            &mut Vec::new(),
+        )
+        .expect("linearised")
+        .expect("free");
+        assert_eq!(partial.vars, vec![7]);
+        assert_eq!(partial.offsets, vec![0]);
+        assert!((partial.info.clone() - full.info.view((3, 3), (3, 3))).norm() < 1e-12);
+        assert!((partial.eta.clone() - full.eta.rows(3, 3)).norm() < 1e-12);
+        let none = linearize(
+            factor.as_ref(),
+            &values,
+            &[0, 1],
+            &[4, 7],
+            &[false, false],
+            origin(),
+            &mut Vec::new(),
+        )
+        .expect("linearised");
+        assert!(none.is_none());
+    }
+
+    #[test]
+    fn assigning_new_numbers_equals_linearising_afresh() {
+        let (factor, values) = between();
+        let mut moved = values.clone();
+        moved.insert(VarId::Pose(1), Value::Pose2(Se2::new(1.1, 0.3, 0.2)));
+        let mut linear = linearize(
+            factor.as_ref(),
+            &values,
+            &[0, 1],
+            &[4, 7],
+            &[true, true],
+            origin(),
+            &mut Vec::new(),
+        )
+        .expect("linearised")
+        .expect("free");
+        let afresh = linearize(
+            factor.as_ref(),
+            &moved,
+            &[0, 1],
+            &[4, 7],
+            &[true, true],
+            origin(),
+            &mut Vec::new(),
+        )
+        .expect("linearised")
+        .expect("free");
+        assert_ne!(linear, afresh);
+        let mut numbers = vec![7.0];
+        let cost = linearize_into(
+            factor.as_ref(),
+            &moved,
+            &[0, 1],
+            &[true, true],
+            origin(),
+            &mut Vec::new(),
+            &mut numbers,
+        )
+        .expect("linearised")
+        .expect("free");
+        assert_eq!(numbers.len(), 1 + 6 * 7, "appended after what was there");
+        linear.assign(&numbers[1..], cost);
+        assert_eq!(linear, afresh);
+    }
 }

@@ -159,15 +159,15 @@ impl Isam2 {
     fn extend(&self, joint: Joint, c: usize) -> Joint {
         let clique = self.tree.clique(c);
         let fd = clique.frontal_dim;
-        let sd = clique.factor.nrows() - fd;
-        let l_inverse = lower_inverse(&clique.factor, fd);
+        let sd = clique.conditional.nrows() - fd;
+        let l_inverse = lower_inverse(&clique.conditional, fd);
         let conditional = l_inverse.tr_mul(&l_inverse);
         let t = joint.cov.nrows();
         let mut cov = DMatrix::zeros(fd + t, fd + t);
         if sd == 0 {
             cov.view_mut((0, 0), (fd, fd)).copy_from(&conditional);
         } else {
-            let l_sf = clique.factor.view((fd, 0), (sd, fd));
+            let l_sf = clique.conditional.view((fd, 0), (sd, fd));
             let gain = l_inverse.transpose() * l_sf.transpose();
             let rows = joint.rows_of(&clique.separator, &self.dims);
             let sep_with_all = DMatrix::from_fn(sd, t, |i, j| joint.cov[(rows[i], j)]);

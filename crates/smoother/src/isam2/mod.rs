@@ -27,7 +27,10 @@
 //!    factors last, and re-attaches the orphans;
 //! 5. back-substitutes from the roots, descending into an unchanged clique
 //!    only where a separator variable's `delta` changed by more than the
-//!    wildfire threshold.
+//!    wildfire threshold. [`Isam2::update_deferred`] leaves this step for
+//!    later, as GTSAM's `ISAM2::update` does: it then runs at the next
+//!    relinearisation check or [`Isam2::update_delta`], through every
+//!    clique built since the last back-substitution.
 //!
 //! Robustness: a direction that nothing constrains (a pose first
 //! constrained by a later factor, a gauge freedom) gives a zero pivot in

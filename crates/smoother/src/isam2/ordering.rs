@@ -10,16 +10,12 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-/// The elimination order of variables `0..n` linked by `cliques` (each the
-/// variables of one factor), with the variables whose `last` flag is set
-/// eliminated after all others.
-pub(crate) fn constrained_min_degree(
-    n: usize,
-    cliques: &[Vec<usize>],
-    last: &[bool],
-) -> Vec<usize> {
+/// The elimination order of variables `0..n` (`n < 2^31`) linked by
+/// `cliques` (each the variables of one factor), with the variables whose
+/// `last` flag is set eliminated after all others.
+pub(crate) fn constrained_min_degree(n: usize, cliques: &[&[usize]], last: &[bool]) -> Vec<usize> {
     let mut adjacency: Vec<Vec<usize>> = vec![Vec::new(); n];
-    for clique in cliques {
+    for &clique in cliques {
         for &a in clique {
             adjacency[a].extend(clique.iter().copied().filter(|&b| b != a));
         }
@@ -28,14 +24,20 @@ pub(crate) fn constrained_min_degree(
         adj.sort_unstable();
         adj.dedup();
     }
-    let group = |v: usize| usize::from(last[v]);
-    let mut heap: BinaryHeap<Reverse<(usize, usize, usize)>> = (0..n)
-        .map(|v| Reverse((group(v), adjacency[v].len(), v)))
+    // Heap keys ordered as (group, degree, variable), packed into one
+    // integer: group in bit 63, degree in bits 32..63, variable below.
+    let key = |v: usize, degree: usize| -> u64 {
+        (u64::from(last[v]) << 63) | ((degree as u64) << 32) | v as u64
+    };
+    let mut heap: BinaryHeap<Reverse<u64>> = (0..n)
+        .map(|v| Reverse(key(v, adjacency[v].len())))
         .collect();
     let mut eliminated = vec![false; n];
     let mut order = Vec::with_capacity(n);
     let mut merged = Vec::new();
-    while let Some(Reverse((_, degree, v))) = heap.pop() {
+    while let Some(Reverse(k)) = heap.pop() {
+        let v = (k & 0xffff_ffff) as usize;
+        let degree = ((k >> 32) & 0x7fff_ffff) as usize;
         if eliminated[v] || degree != adjacency[v].len() {
             continue;
         }
@@ -46,7 +48,7 @@ pub(crate) fn constrained_min_degree(
             merged.clear();
             merge_without(&adjacency[a], &neighbours, v, a, &mut merged);
             std::mem::swap(&mut adjacency[a], &mut merged);
-            heap.push(Reverse((group(a), adjacency[a].len(), a)));
+            heap.push(Reverse(key(a, adjacency[a].len())));
         }
     }
     order
@@ -88,7 +90,8 @@ mod tests {
 
     #[test]
     fn a_chain_is_ordered_from_its_ends_and_constrained_variables_come_last() {
-        let chain: Vec<Vec<usize>> = (0..5).map(|i| vec![i, i + 1]).collect();
+        let pairs: Vec<[usize; 2]> = (0..5).map(|i| [i, i + 1]).collect();
+        let chain: Vec<&[usize]> = pairs.iter().map(|p| p.as_slice()).collect();
         let order = constrained_min_degree(6, &chain, &[false; 6]);
         assert_eq!(order.len(), 6);
         assert_eq!(order[0], 0);

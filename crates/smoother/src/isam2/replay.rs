@@ -3,14 +3,20 @@
 //!
 //! Poses are fed in id order. Step `k` adds the `k`-th pose and every
 //! factor whose other ends are already present; a landmark enters with the
-//! first factor that reaches it. A new pose is initialised by composing the
-//! current estimate of the most recent pose a between factor of the step
-//! links it to with that factor's measurement (the file's value if none
-//! does); a new landmark by inverting its first position or range-bearing
-//! measurement from the current estimate of its pose (the file's value for
-//! other factors). Variables the graph marks fixed are held at their file
-//! values; a graph with neither a fixed variable nor a prior has its first
-//! pose held fixed (the batch smoother's gauge anchor), which adds no cost.
+//! first factor that reaches it. Each step is an [`Isam2::update_deferred`],
+//! as GTSAM's `ISAM2::update`: the wildfire back-substitution of the tree
+//! runs at the relinearisation checks (every `relinearize_skip` steps),
+//! before the check and again right after it, and once after the last step
+//! (not timed). A new pose is initialised by composing the current estimate
+//! ([`Isam2::estimate_of`], which solves only the cliques on the path from
+//! the pose's clique to its root) of the most recent pose a between factor
+//! of the step links it to with that factor's measurement (the file's value
+//! if none does); a new landmark by inverting its first position or
+//! range-bearing measurement from the current estimate of its pose (the
+//! file's value for other factors). Variables the graph marks fixed are
+//! held at their file values; a graph with neither a fixed variable nor a
+//! prior has its first pose held fixed (the batch smoother's gauge anchor),
+//! which adds no cost.
 
 use super::{Isam2, Isam2Error, Isam2Params};
 use crate::error::{FactorRef, SmootherError};
@@ -46,7 +52,9 @@ pub struct ReplayStep {
     pub pose: VarId,
     /// Factors added.
     pub factors_added: usize,
-    /// Seconds spent on the step (factor construction, initialisation, update).
+    /// Seconds spent on the step (initial values, update, and the
+    /// back-substitutions of a relinearisation check; the factors are built
+    /// before the replay, as a file reader would).
     pub time_s: f64,
     /// Cost of the factors so far at the estimate, if asked for.
     pub cost: Option<f64>,
@@ -155,38 +163,40 @@ fn current(isam: &Isam2, fresh: &Values, key: VarId) -> Option<Value> {
     fresh.get(key).copied().or_else(|| isam.estimate_of(key))
 }
 
-/// `pose` initialised from a between factor to a present pose: `(rank of
-/// that pose, value)`.
-fn chained(isam: &Isam2, kind: &FactorKind, pose: VarId) -> Option<(VarId, Value)> {
-    let composed = |other: VarId, forward: bool| -> Option<(VarId, Value)> {
-        let value = match (isam.estimate_of(other)?, kind) {
-            (Value::Pose2(o), FactorKind::Between2 { z, .. }) => Value::Pose2(if forward {
-                o.compose(z)
-            } else {
-                o.compose(&z.inverse())
-            }),
-            (Value::Pose3(o), FactorKind::Between3 { z, .. }) => Value::Pose3(if forward {
-                o.compose(z)
-            } else {
-                o.compose(&z.inverse())
-            }),
-            _ => return None,
-        };
-        Some((other, value))
-    };
+/// The other pose of a between factor on `pose`, and whether `pose` is its
+/// `to` end.
+fn link(kind: &FactorKind, pose: VarId) -> Option<(VarId, bool)> {
     match *kind {
         FactorKind::Between2 { from, to, .. } | FactorKind::Between3 { from, to, .. }
             if to == pose =>
         {
-            composed(from, true)
+            Some((from, true))
         }
         FactorKind::Between2 { from, to, .. } | FactorKind::Between3 { from, to, .. }
             if from == pose =>
         {
-            composed(to, false)
+            Some((to, false))
         }
         _ => None,
     }
+}
+
+/// The pose at the far end of between factor `kind` from the current
+/// estimate of `other` (`forward` when `other` is the factor's `from`).
+fn chained(isam: &Isam2, kind: &FactorKind, other: VarId, forward: bool) -> Option<Value> {
+    Some(match (isam.estimate_of(other)?, kind) {
+        (Value::Pose2(o), FactorKind::Between2 { z, .. }) => Value::Pose2(if forward {
+            o.compose(z)
+        } else {
+            o.compose(&z.inverse())
+        }),
+        (Value::Pose3(o), FactorKind::Between3 { z, .. }) => Value::Pose3(if forward {
+            o.compose(z)
+        } else {
+            o.compose(&z.inverse())
+        }),
+        _ => return None,
+    })
 }
 
 /// A landmark initialised from a measurement of it.
@@ -220,6 +230,8 @@ struct Replay<'g> {
     graph: &'g PoseGraph,
     isam: Isam2,
     held: BTreeSet<VarId>,
+    /// The graph's factors, built before the replay and taken by their step.
+    factors: Vec<Option<Box<dyn GraphFactor>>>,
 }
 
 impl Replay<'_> {
@@ -240,7 +252,7 @@ impl Replay<'_> {
     }
 
     fn present(&self, fresh: &Values, key: VarId) -> bool {
-        fresh.get(key).is_some() || self.isam.estimate_of(key).is_some()
+        fresh.get(key).is_some() || self.isam.linearization_point().slot(key).is_some()
     }
 
     fn step(
@@ -250,11 +262,16 @@ impl Replay<'_> {
     ) -> Result<super::UpdateResult, Isam2Error> {
         let graph = self.graph;
         let mut fresh = Values::new();
-        let start = factor_indices
+        let mut links: Vec<(VarId, bool, usize)> = factor_indices
             .iter()
-            .filter_map(|&i| chained(&self.isam, &graph.factors[i].kind, pose))
-            .max_by_key(|(other, _)| *other)
-            .map(|(_, v)| v)
+            .filter_map(|&i| link(&graph.factors[i].kind, pose).map(|(o, f)| (o, f, i)))
+            .collect();
+        links.sort_unstable_by(|a, b| b.0.cmp(&a.0).then(b.2.cmp(&a.2)));
+        let start = links
+            .iter()
+            .find_map(|&(other, forward, i)| {
+                chained(&self.isam, &graph.factors[i].kind, other, forward)
+            })
             .or_else(|| graph.values.get(&pose).copied())
             .ok_or(SmootherError::UnknownVariable(pose))?;
         self.introduce(&mut fresh, pose, start)?;
@@ -269,16 +286,21 @@ impl Replay<'_> {
                     self.introduce(&mut fresh, key, value)?;
                 }
             }
-            let origin = FactorRef {
-                index: i,
-                line: graph.factors[i].line,
-            };
             factors.push(
-                from_kind(kind, None)
-                    .map_err(|_| SmootherError::BadInformation { factor: origin })?,
+                self.factors[i]
+                    .take()
+                    .unwrap_or_else(|| unreachable!("factor {i} is fed once")),
             );
         }
-        self.isam.update(factors, &fresh, &[])
+        let result = self.isam.update_deferred(factors, &fresh, &[])?;
+        if result.relinearization_checked {
+            let recomputed = self.isam.update_delta();
+            return Ok(super::UpdateResult {
+                variables_recomputed: result.variables_recomputed + recomputed,
+                ..result
+            });
+        }
+        Ok(result)
     }
 }
 
@@ -305,10 +327,26 @@ pub fn replay_graph_with(
         Vec::new()
     };
     held.extend(anchored.iter().copied());
+    let factors = graph
+        .factors
+        .iter()
+        .enumerate()
+        .map(|(index, f)| {
+            from_kind(&f.kind, None)
+                .map(Some)
+                .map_err(|_| SmootherError::BadInformation {
+                    factor: FactorRef {
+                        index,
+                        line: f.line,
+                    },
+                })
+        })
+        .collect::<Result<_, _>>()?;
     let mut replay = Replay {
         graph,
         isam: Isam2::new(*params),
         held,
+        factors,
     };
     let mut report = ReplayReport {
         anchored,
@@ -346,6 +384,7 @@ pub fn replay_graph_with(
     report.factors = replay.isam.num_factors();
     report.regularized = regularized.into_iter().collect();
     fill_times(&mut report, &mut times);
+    replay.isam.update_delta();
     report.values = replay.isam.calculate_estimate();
     report.final_cost = graph_cost(&mut problem, &report.values)?;
     if options.final_relinearizations > 0 {

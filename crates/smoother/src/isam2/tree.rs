@@ -3,17 +3,20 @@
 //!
 //! A clique holds its frontal variables `F` (in elimination order) and its
 //! separator `S` (variables of its ancestors), and the Gaussian conditional
-//! `p(x_F | x_S)` as `R x_F + S x_S = d` with `R` upper triangular. It is
-//! stored as the first `|F|` columns of the Cholesky-eliminated clique
-//! matrix: `L_FF = R^T` above `L_SF = S^T`. Each non-root clique also
-//! caches the marginal information it passed to its parent (the Schur
-//! complement on `S`), which is reused when its parent is re-eliminated and
-//! the clique is an orphan.
+//! `p(x_F | x_S)` as `R x_F + S x_S = d` with `R` upper triangular, stored
+//! as the first `|F|` columns of the Cholesky-eliminated clique matrix:
+//! `L_FF = R^T` above `L_SF = S^T`. Each non-root clique also keeps the
+//! marginal information it passed to its parent (the Schur complement on
+//! `S`), which is reused when its parent is re-eliminated and the clique is
+//! an orphan. A clique matrix is assembled and eliminated in one workspace
+//! reused from clique to clique (so that it stays in cache), and only the
+//! conditional and the marginal are copied out.
 
-use super::dense::{partial_cholesky, solve_upper_transposed, trailing_symmetric};
+use super::dense::{dot, partial_cholesky, solve_upper_transposed};
 use super::linear_factor::HessianFactor;
 use super::ordering::constrained_min_degree;
 use nalgebra::{DMatrix, DVector};
+use std::collections::BTreeMap;
 
 /// No clique.
 pub(crate) const NONE: usize = usize::MAX;
@@ -27,12 +30,16 @@ pub(crate) struct Clique {
     pub separator: Vec<usize>,
     /// Scalar dimension of the frontal variables.
     pub frontal_dim: usize,
-    /// `[L_FF; L_SF]`: `(|F| + |S|) x |F|` scalars, `L_FF` lower triangular.
-    pub factor: DMatrix<f64>,
-    /// Right-hand side `d` of the conditional.
-    pub d: DVector<f64>,
-    /// Marginal information on the separator passed to the parent (none for a root).
-    pub marginal: Option<HessianFactor>,
+    /// `[L_FF; L_SF]`: `(|F| + |S|) x |F|`, `L_FF` lower triangular (its
+    /// strict upper triangle is never read and holds no meaningful numbers).
+    pub conditional: DMatrix<f64>,
+    /// The marginal information on the separator passed to the parent,
+    /// `|S| x |S|` (empty for a root); only its lower triangle is
+    /// meaningful (the strict upper one holds stale numbers, never read).
+    pub marginal: DMatrix<f64>,
+    /// The eliminated right-hand side: `d` of the conditional in the first
+    /// `|F|` entries, the marginal information vector after them.
+    pub rhs: DVector<f64>,
     /// Parent clique.
     pub parent: Option<usize>,
     /// Child cliques.
@@ -52,6 +59,11 @@ pub(crate) struct BayesTree {
     pub var_clique: Vec<usize>,
     /// Scratch: clique-local position or offset of a variable.
     scratch: Vec<usize>,
+    /// Storage of the clique matrices removed by the current update, by
+    /// capacity, reused for the cliques it builds.
+    buffers: Buffers,
+    /// The clique matrix being eliminated.
+    workspace: Vec<f64>,
     /// Number of live cliques.
     live: usize,
 }
@@ -150,6 +162,10 @@ impl BayesTree {
             self.free.push(*id);
             self.live -= 1;
         }
+        for (_, clique) in removed {
+            self.buffers.give(clique.conditional.data.into());
+            self.buffers.give(clique.marginal.data.into());
+        }
         self.roots.retain(|&r| self.cliques[r].is_some());
         (top_vars, orphans)
     }
@@ -169,24 +185,23 @@ impl BayesTree {
             self.scratch[v] = l;
         }
         let mut items = Vec::with_capacity(top.factors.len() + top.orphans.len());
-        let mut item_vars: Vec<Vec<usize>> = Vec::with_capacity(items.capacity());
+        let mut starts = Vec::with_capacity(items.capacity() + 1);
+        let mut flat = Vec::new();
+        starts.push(0);
         for (i, f) in top.factors.iter().enumerate() {
             items.push(Item::Factor(i));
-            item_vars.push(f.vars.iter().map(|&v| self.scratch[v]).collect());
+            flat.extend(f.vars.iter().map(|&v| self.scratch[v]));
+            starts.push(flat.len());
         }
         for &o in &top.orphans {
             items.push(Item::Orphan(o));
-            item_vars.push(
-                self.clique(o)
-                    .separator
-                    .iter()
-                    .map(|&v| self.scratch[v])
-                    .collect(),
-            );
+            flat.extend(self.clique(o).separator.iter().map(|&v| self.scratch[v]));
+            starts.push(flat.len());
         }
         for &v in &top.vars {
             self.scratch[v] = NONE;
         }
+        let item_vars: Vec<&[usize]> = starts.windows(2).map(|w| &flat[w[0]..w[1]]).collect();
         let last_local: Vec<bool> = top.vars.iter().map(|&v| last[v]).collect();
         let order = constrained_min_degree(m, &item_vars, &last_local);
         let mut position = vec![0; m];
@@ -235,28 +250,37 @@ impl BayesTree {
             }
         }
         let mut scratch = std::mem::take(&mut self.scratch);
+        let mut buffers = std::mem::take(&mut self.buffers);
+        let mut workspace = std::mem::take(&mut self.workspace);
         let mut regularized = Vec::new();
         for s in (0..symbolic.len()).rev() {
             let sc = &symbolic[s];
             let frontals: Vec<usize> = sc.frontals.iter().map(|&l| top.vars[l]).collect();
             let separator: Vec<usize> = sc.separator.iter().map(|&l| top.vars[l]).collect();
-            let sources: Vec<&HessianFactor> = sc
+            let sources: Vec<Source<'_>> = sc
                 .frontals
                 .iter()
                 .flat_map(|&l| assigned[l].iter())
                 .filter_map(|&i| match items[i] {
-                    Item::Factor(f) => Some(top.factors[f]),
+                    Item::Factor(f) => Some(Source::Factor(top.factors[f])),
                     Item::Orphan(_) => None,
                 })
                 .chain(
                     children[s]
                         .iter()
                         .filter_map(|&c| self.cliques[c].as_ref())
-                        .filter_map(|c| c.marginal.as_ref()),
+                        .map(Source::Marginal),
                 )
                 .collect();
-            let (mut clique, reg) =
-                eliminate_clique(frontals, separator, &sources, dims, &mut scratch);
+            let (mut clique, reg) = eliminate_clique(
+                frontals,
+                separator,
+                &sources,
+                dims,
+                &mut scratch,
+                &mut buffers,
+                &mut workspace,
+            );
             regularized.extend(reg);
             clique.parent = sc.parent.map(|p| ids[p]);
             clique.children = std::mem::take(&mut children[s]);
@@ -270,6 +294,9 @@ impl BayesTree {
             self.cliques[ids[s]] = Some(clique);
         }
         self.scratch = scratch;
+        buffers.clear();
+        self.buffers = buffers;
+        self.workspace = workspace;
         Eliminated {
             cliques: symbolic.len(),
             regularized,
@@ -278,7 +305,8 @@ impl BayesTree {
 
     /// Back-substitution from the roots into `delta` (`offsets[v]` is the
     /// first entry of variable `v`, `offsets[n]` the total). A clique is
-    /// solved if `full`, if it was built in `generation`, or if one of its
+    /// solved if `full`, if it was built after generation `since` (the
+    /// last one whose cliques `delta` accounts for), or if one of its
     /// separator variables changed by more than `wildfire` (by more than 0
     /// when `wildfire` is 0) in this pass. Pushes onto `moved` every variable
     /// whose `delta` changed at all. Returns the number of variables solved.
@@ -286,7 +314,7 @@ impl BayesTree {
         &self,
         delta: &mut [f64],
         offsets: &[usize],
-        generation: u64,
+        since: u64,
         wildfire: f64,
         full: bool,
         moved: &mut Vec<usize>,
@@ -298,22 +326,20 @@ impl BayesTree {
         let mut separator_delta = Vec::new();
         while let Some(c) = stack.pop() {
             let clique = self.clique(c);
-            let needed = full
-                || clique.generation == generation
-                || clique.separator.iter().any(|&v| changed[v]);
+            let needed =
+                full || clique.generation > since || clique.separator.iter().any(|&v| changed[v]);
             if !needed {
                 continue;
             }
             solve_clique(clique, delta, offsets, &mut rhs, &mut separator_delta);
             let mut k = 0;
             for &v in &clique.frontals {
-                let o = offsets[v];
-                let len = offsets[v + 1] - o;
+                let (o, len) = (offsets[v], offsets[v + 1] - offsets[v]);
                 let change = rhs[k..k + len]
                     .iter()
                     .zip(&delta[o..o + len])
                     .fold(0.0f64, |m, (new, old)| m.max((new - old).abs()));
-                changed[v] = change > wildfire || (wildfire == 0.0 && change > 0.0);
+                changed[v] = change > wildfire;
                 if change > 0.0 {
                     moved.push(v);
                 }
@@ -336,26 +362,63 @@ fn solve_clique(
     out: &mut Vec<f64>,
     separator_delta: &mut Vec<f64>,
 ) {
-    let fd = clique.frontal_dim;
     separator_delta.clear();
     for &v in &clique.separator {
         separator_delta.extend_from_slice(&delta[offsets[v]..offsets[v + 1]]);
     }
+    solve_conditional(clique, separator_delta, out);
+}
+
+/// Solves a clique's conditional for its frontal `delta` (into `out`) given
+/// the separator's `delta`, stacked in separator order.
+fn solve_conditional(clique: &Clique, separator_delta: &[f64], out: &mut Vec<f64>) {
+    let fd = clique.frontal_dim;
     out.clear();
-    out.extend(clique.d.iter());
+    out.extend_from_slice(&clique.rhs.as_slice()[..fd]);
     if !separator_delta.is_empty() {
-        let rows = clique.factor.nrows();
-        let data = clique.factor.as_slice();
+        let rows = clique.conditional.nrows();
+        let data = clique.conditional.as_slice();
         for (j, rhs) in out.iter_mut().enumerate() {
-            let l_sf = &data[j * rows + fd..(j + 1) * rows];
-            *rhs -= l_sf
-                .iter()
-                .zip(separator_delta.iter())
-                .map(|(a, x)| a * x)
-                .sum::<f64>();
+            *rhs -= dot(&data[j * rows + fd..(j + 1) * rows], separator_delta);
         }
     }
-    solve_upper_transposed(&clique.factor, out);
+    solve_upper_transposed(&clique.conditional, out);
+}
+
+impl BayesTree {
+    /// The `delta` of variable `v` that back-substituting every clique on
+    /// the path from its root to its clique gives (the separator of a
+    /// clique lies on that path); `dims` gives each variable's dimension.
+    /// `None` if `v` has no clique.
+    pub fn path_delta(&self, v: usize, dims: &[usize]) -> Option<Vec<f64>> {
+        let mut path = Vec::new();
+        let mut c = *self.var_clique.get(v)?;
+        while c != NONE {
+            path.push(c);
+            c = self.clique(c).parent.unwrap_or(NONE);
+        }
+        let mut solved: Vec<(usize, usize)> = Vec::new();
+        let mut values = Vec::new();
+        let mut separator_delta = Vec::new();
+        let mut out = Vec::new();
+        for &c in path.iter().rev() {
+            let clique = self.clique(c);
+            separator_delta.clear();
+            for s in &clique.separator {
+                let &(_, start) = solved.iter().find(|(u, _)| u == s)?;
+                separator_delta.extend_from_slice(&values[start..start + dims[*s]]);
+            }
+            solve_conditional(clique, &separator_delta, &mut out);
+            let mut k = 0;
+            for &u in &clique.frontals {
+                solved.push((u, values.len()));
+                values.extend_from_slice(&out[k..k + dims[u]]);
+                k += dims[u];
+            }
+        }
+        let &(_, start) = solved.iter().find(|(u, _)| *u == v)?;
+        Some(values[start..start + dims[v]].to_vec())
+    }
 }
 
 /// The separator of every variable under elimination in `order`: the later
@@ -365,7 +428,7 @@ fn symbolic_separators(
     order: &[usize],
     position: &[usize],
     assigned: &[Vec<usize>],
-    item_vars: &[Vec<usize>],
+    item_vars: &[&[usize]],
 ) -> Vec<Vec<usize>> {
     let m = order.len();
     let mut separators: Vec<Vec<usize>> = vec![Vec::new(); m];
@@ -381,7 +444,7 @@ fn symbolic_separators(
             }
         };
         for &i in &assigned[v] {
-            for &l in &item_vars[i] {
+            for &l in item_vars[i] {
                 add(l, &mut sep);
             }
         }
@@ -430,57 +493,145 @@ fn build_cliques(order: &[usize], separators: &[Vec<usize>]) -> (Vec<SymbolicCli
     (cliques, clique_of)
 }
 
+/// Spare matrix storage, by capacity.
+#[derive(Clone, Debug, Default)]
+struct Buffers(BTreeMap<usize, Vec<Vec<f64>>>);
+
+impl Buffers {
+    /// Keeps `buffer` for reuse.
+    fn give(&mut self, buffer: Vec<f64>) {
+        self.0.entry(buffer.capacity()).or_default().push(buffer);
+    }
+
+    /// A buffer of `len` numbers (stale ones where it is reused), the
+    /// smallest spare one that holds them or a new one with a quarter more
+    /// room (a clique often grows a little when it is rebuilt).
+    fn take(&mut self, len: usize) -> Vec<f64> {
+        let spare = self
+            .0
+            .range_mut(len..)
+            .next()
+            .and_then(|(&capacity, list)| {
+                let buffer = list.pop();
+                Some((capacity, list.is_empty(), buffer?))
+            });
+        let mut buffer = match spare {
+            Some((capacity, emptied, buffer)) => {
+                if emptied {
+                    self.0.remove(&capacity);
+                }
+                buffer
+            }
+            None => Vec::with_capacity(len + len / 4),
+        };
+        buffer.resize(len, 0.0);
+        buffer
+    }
+
+    /// Drops every spare buffer.
+    fn clear(&mut self) {
+        self.0.clear();
+    }
+}
+
+/// Information scattered into a clique matrix.
+#[derive(Clone, Copy)]
+enum Source<'a> {
+    /// A linearised factor.
+    Factor(&'a HessianFactor),
+    /// The marginal information a child clique passes on its separator.
+    Marginal(&'a Clique),
+}
+
 /// Builds the clique of `frontals | separator` from its information
 /// sources; returns it with the regularised frontal variables. `scratch`
-/// is [`NONE`] for every variable on entry and on return.
+/// is [`NONE`] for every variable on entry and on return; the clique matrix
+/// is eliminated in `workspace` and its parts are copied into `buffers`.
 fn eliminate_clique(
     frontals: Vec<usize>,
     separator: Vec<usize>,
-    sources: &[&HessianFactor],
+    sources: &[Source<'_>],
     dims: &[usize],
     scratch: &mut [usize],
+    buffers: &mut Buffers,
+    workspace: &mut Vec<f64>,
 ) -> (Clique, Vec<usize>) {
     let mut n = 0;
-    let mut owner = Vec::new();
     for &v in frontals.iter().chain(&separator) {
         scratch[v] = n;
-        owner.extend(std::iter::repeat_n(v, dims[v]));
         n += dims[v];
     }
     let fd: usize = frontals.iter().map(|&v| dims[v]).sum();
-    let mut joint = DMatrix::<f64>::zeros(n, n);
-    let mut eta = DVector::<f64>::zeros(n);
-    for factor in sources {
-        scatter(factor, scratch, &mut joint, &mut eta);
+    let sd = n - fd;
+    workspace.resize(n * n, 0.0);
+    for j in 0..n {
+        workspace[j * n + j..(j + 1) * n].fill(0.0);
+    }
+    let mut matrix = DMatrix::from_vec(n, n, std::mem::take(workspace));
+    let mut rhs = DVector::<f64>::zeros(n);
+    let mut target = Target {
+        data: matrix.as_mut_slice(),
+        rhs: rhs.as_mut_slice(),
+        n,
+        position: scratch,
+        blocks: Vec::new(),
+    };
+    for source in sources {
+        match *source {
+            Source::Factor(f) => {
+                let blocks = f.vars.iter().enumerate().map(|(k, &v)| {
+                    let (start, dim) = f.block(k);
+                    (v, start, dim)
+                });
+                target.add_lower(blocks, f.info.as_slice(), f.info.nrows(), f.eta.as_slice());
+            }
+            Source::Marginal(c) => {
+                let blocks = c.separator.iter().scan(0, |start, &v| {
+                    let block = (v, *start, dims[v]);
+                    *start += dims[v];
+                    Some(block)
+                });
+                target.add_lower(
+                    blocks,
+                    c.marginal.as_slice(),
+                    c.marginal.nrows(),
+                    &c.rhs.as_slice()[c.frontal_dim..],
+                );
+            }
+        }
     }
     for &v in frontals.iter().chain(&separator) {
         scratch[v] = NONE;
     }
-    let reg_columns = partial_cholesky(&mut joint, &mut eta, fd);
-    let mut regularized: Vec<usize> = reg_columns.iter().map(|&c| owner[c]).collect();
-    regularized.dedup();
-    let marginal = (n > fd).then(|| {
-        let mut offsets = Vec::with_capacity(separator.len());
-        let mut o = 0;
-        for &v in &separator {
-            offsets.push(o);
-            o += dims[v];
+    let reg_columns = partial_cholesky(&mut matrix, &mut rhs, fd);
+    let eliminated = matrix.as_slice();
+    let mut conditional = buffers.take(n * fd);
+    conditional.copy_from_slice(&eliminated[..n * fd]);
+    let mut marginal = buffers.take(sd * sd);
+    for j in 0..sd {
+        let column = (fd + j) * n;
+        marginal[j * sd + j..(j + 1) * sd]
+            .copy_from_slice(&eliminated[column + fd + j..column + n]);
+    }
+    *workspace = matrix.data.into();
+    let mut regularized = Vec::new();
+    if !reg_columns.is_empty() {
+        let mut start = 0;
+        for &v in &frontals {
+            let end = start + dims[v];
+            if reg_columns.iter().any(|c| (start..end).contains(c)) {
+                regularized.push(v);
+            }
+            start = end;
         }
-        HessianFactor {
-            vars: separator.clone(),
-            offsets,
-            info: trailing_symmetric(&joint, fd),
-            eta: eta.rows(fd, n - fd).into_owned(),
-            cost: 0.0,
-        }
-    });
+    }
     let clique = Clique {
         frontals,
         separator,
         frontal_dim: fd,
-        factor: joint.columns(0, fd).into_owned(),
-        d: eta.rows(0, fd).into_owned(),
-        marginal,
+        conditional: DMatrix::from_vec(n, fd, conditional),
+        marginal: DMatrix::from_vec(sd, sd, marginal),
+        rhs,
         parent: None,
         children: Vec::new(),
         generation: 0,
@@ -488,37 +639,69 @@ fn eliminate_clique(
     (clique, regularized)
 }
 
-/// Adds `factor` into the clique system; `offset`
-/// holds each clique variable's first scalar row.
-fn scatter(
-    factor: &HessianFactor,
-    offset: &[usize],
-    joint: &mut DMatrix<f64>,
-    eta: &mut DVector<f64>,
-) {
-    let n = joint.nrows();
-    let rows = factor.info.nrows();
-    let info = factor.info.as_slice();
-    let data = joint.as_mut_slice();
-    for (a, &va) in factor.vars.iter().enumerate() {
-        let (fa, da) = factor.block(a);
-        let ja = offset[va];
-        for (e, f) in eta.as_mut_slice()[ja..ja + da]
-            .iter_mut()
-            .zip(&factor.eta.as_slice()[fa..fa + da])
-        {
-            *e += f;
-        }
-        for (b, &vb) in factor.vars.iter().enumerate() {
-            let (fb, db) = factor.block(b);
-            let jb = offset[vb];
-            for c in 0..db {
-                let source = &info[(fb + c) * rows + fa..(fb + c) * rows + fa + da];
-                let target = &mut data[(jb + c) * n + ja..(jb + c) * n + ja + da];
-                for (t, s) in target.iter_mut().zip(source) {
-                    *t += s;
+/// A clique matrix being assembled (column-major, `n x n`, lower triangle)
+/// with its right-hand side; `position[v]` is the first row of variable `v`.
+struct Target<'a> {
+    data: &'a mut [f64],
+    rhs: &'a mut [f64],
+    n: usize,
+    position: &'a [usize],
+    /// Scratch: `(first target row, first source row, dimension)` of each
+    /// variable of the source being added.
+    blocks: Vec<(usize, usize, usize)>,
+}
+
+impl Target<'_> {
+    /// Adds the symmetric information whose lower triangle is in the
+    /// column-major `source` (`rows` rows) and whose vector is in `eta`;
+    /// `blocks` gives each variable with its first row and dimension there.
+    /// Blocks of the source's lower triangle that land in the target's
+    /// upper triangle are added transposed.
+    fn add_lower(
+        &mut self,
+        blocks: impl Iterator<Item = (usize, usize, usize)>,
+        source: &[f64],
+        rows: usize,
+        eta: &[f64],
+    ) {
+        let n = self.n;
+        let position = self.position;
+        self.blocks.clear();
+        self.blocks
+            .extend(blocks.map(|(v, start, dim)| (position[v], start, dim)));
+        let data = &mut *self.data;
+        for (a, &(ja, sa, da)) in self.blocks.iter().enumerate() {
+            for (t, e) in self.rhs[ja..ja + da].iter_mut().zip(&eta[sa..sa + da]) {
+                *t += e;
+            }
+            for c in 0..da {
+                let from = &source[(sa + c) * rows + sa + c..(sa + c) * rows + sa + da];
+                let to = &mut data[(ja + c) * n + ja + c..(ja + c) * n + ja + da];
+                add_into(to, from);
+            }
+            for &(jb, sb, db) in &self.blocks[..a] {
+                if ja > jb {
+                    for c in 0..db {
+                        let from = &source[(sb + c) * rows + sa..(sb + c) * rows + sa + da];
+                        let to = &mut data[(jb + c) * n + ja..(jb + c) * n + ja + da];
+                        add_into(to, from);
+                    }
+                } else {
+                    for i in 0..da {
+                        let to = &mut data[(ja + i) * n + jb..(ja + i) * n + jb + db];
+                        for (c, t) in to.iter_mut().enumerate() {
+                            *t += source[(sb + c) * rows + sa + i];
+                        }
+                    }
                 }
             }
         }
+    }
+}
+
+/// `to += from`, elementwise over the common length.
+fn add_into(to: &mut [f64], from: &[f64]) {
+    for (t, x) in to.iter_mut().zip(from) {
+        *t += x;
     }
 }
