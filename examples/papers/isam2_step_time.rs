@@ -1,6 +1,9 @@
-//! Reproduction 5 (M3500 part): iSAM2's per-step time against a batch
-//! re-solve of the graph so far. Writes
-//! `isam2-step-time/{isam2_steps.csv,batch_resolves.csv,summary.json,step_time.svg}`.
+//! Reproduction 5: iSAM2's per-step time against a batch re-solve of the
+//! graph so far, on M3500 (a 2D pose graph) and Victoria Park (2D poses and
+//! landmarks). Writes, under `isam2-step-time/`, for each dataset
+//! `<stem>_isam2_steps.csv`, `<stem>_batch_resolves.csv` and
+//! `<stem>_step_time.svg` (stems `m3500`, `victoria_park`), and one
+//! `summary.json` for both.
 
 use crate::{AnyResult, COLOURS, Options, create_dir, describe, millis, register_font, stats_json};
 use diptych::datasets::graph_ops::{factor_variables, initialise_by_chaining};
@@ -15,9 +18,46 @@ use std::fs;
 use std::path::Path;
 use std::time::Instant;
 
+/// One dataset of the reproduction.
+struct Case {
+    /// Embedded dataset name.
+    name: &'static str,
+    /// Prefix of the output files.
+    stem: &'static str,
+    /// Name in the figure's caption.
+    title: &'static str,
+    /// A batch re-solve after every this many poses (and after the last).
+    every: usize,
+    /// Replay only the first this many poses (all if `None`).
+    poses: Option<usize>,
+}
+
+/// The datasets: full runs re-solve every 100th pose; `--fast` re-solves
+/// every 500th pose of M3500 and every 300th of the first 600 poses of
+/// Victoria Park, to stay a smoke test.
+fn cases(fast: bool) -> [Case; 2] {
+    [
+        Case {
+            name: "m3500",
+            stem: "m3500",
+            title: "M3500",
+            every: if fast { 500 } else { 100 },
+            poses: None,
+        },
+        Case {
+            name: "victoria-park",
+            stem: "victoria_park",
+            title: "Victoria Park",
+            every: if fast { 300 } else { 100 },
+            poses: fast.then_some(600),
+        },
+    ]
+}
+
 /// A batch re-solve of the graph of the first `poses` poses.
 struct BatchSolve {
     poses: usize,
+    variables: usize,
     factors: usize,
     /// Problem construction and Levenberg-Marquardt, s.
     time_s: f64,
@@ -27,14 +67,26 @@ struct BatchSolve {
     converged: bool,
 }
 
-/// The subgraph on the first `count` of `poses` (and on every landmark):
-/// the factors among them, warm-started from `previous` where it has a
-/// value and chained from the measurements elsewhere.
+/// The poses of `graph` in id order (the order the replay feeds them).
+fn poses_of(graph: &PoseGraph) -> Vec<VarId> {
+    graph
+        .values
+        .keys()
+        .copied()
+        .filter(|k| matches!(k, VarId::Pose(_)))
+        .collect()
+}
+
+/// The subgraph on the first `count` of `poses`: the factors whose poses
+/// are all among them, and the landmarks those factors observe (a landmark
+/// enters once a kept pose observes it). Values come from `known` where it
+/// has them (the previous re-solve, or the file) and are chained from the
+/// measurements elsewhere.
 fn subgraph(
     graph: &PoseGraph,
     poses: &[VarId],
     count: usize,
-    previous: &BTreeMap<VarId, Value>,
+    known: &BTreeMap<VarId, Value>,
 ) -> PoseGraph {
     let kept: BTreeSet<VarId> = poses[..count].iter().copied().collect();
     let inside = |v: &VarId| !matches!(v, VarId::Pose(_)) || kept.contains(v);
@@ -56,7 +108,7 @@ fn subgraph(
         .chain(kept.iter().copied())
         .collect();
     let mut sub = PoseGraph {
-        values: previous
+        values: known
             .iter()
             .filter(|(k, _)| used.contains(k))
             .map(|(k, v)| (*k, *v))
@@ -77,12 +129,7 @@ fn subgraph(
 /// Re-solves the growing graph at each of `sizes` (pose counts), each warm
 /// started from the previous solution.
 fn batch_resolves(graph: &PoseGraph, sizes: &[usize]) -> AnyResult<Vec<BatchSolve>> {
-    let poses: Vec<VarId> = graph
-        .values
-        .keys()
-        .copied()
-        .filter(|k| matches!(k, VarId::Pose(_)))
-        .collect();
+    let poses = poses_of(graph);
     let mut previous = BTreeMap::new();
     let mut solves = Vec::with_capacity(sizes.len());
     for &count in sizes {
@@ -94,6 +141,7 @@ fn batch_resolves(graph: &PoseGraph, sizes: &[usize]) -> AnyResult<Vec<BatchSolv
         previous = problem.values().to_map();
         solves.push(BatchSolve {
             poses: count,
+            variables: sub.values.len(),
             factors: sub.factors.len(),
             time_s,
             iterations: report.iterations,
@@ -127,14 +175,15 @@ fn write_step_csv(path: &Path, steps: &[ReplayStep]) -> AnyResult<()> {
 
 fn write_batch_csv(path: &Path, solves: &[BatchSolve], steps: &[ReplayStep]) -> AnyResult<()> {
     let mut csv = String::from(
-        "poses,factors,batch_ms,iterations,initial_cost,final_cost,converged,isam2_step_ms,isam2_cumulative_ms\n",
+        "poses,variables,factors,batch_ms,iterations,initial_cost,final_cost,converged,isam2_step_ms,isam2_cumulative_ms\n",
     );
     for b in solves {
         let (step_ms, cumulative_ms) = isam2_at(steps, b.poses);
         writeln!(
             csv,
-            "{},{},{:.3},{},{:.6},{:.6},{},{:.6},{:.3}",
+            "{},{},{},{:.3},{},{:.6},{:.6},{},{:.6},{:.3}",
             b.poses,
+            b.variables,
             b.factors,
             b.time_s * 1e3,
             b.iterations,
@@ -175,26 +224,64 @@ fn batch_every_step_estimate(solves: &[BatchSolve], steps: usize) -> f64 {
         .sum()
 }
 
-/// Reproduction 5 of the plan (M3500 part): iSAM2 per-step time against a
-/// batch re-solve.
+/// Reproduction 5 of the plan: iSAM2 per-step time against a batch
+/// re-solve, on M3500 and Victoria Park.
 pub(crate) fn run(options: &Options) -> AnyResult<()> {
-    let every = if options.fast { 500 } else { 100 };
-    let (graph, _warnings) = diptych::datasets::embedded::read("m3500")?;
-    let params = Isam2Params::default();
+    let dir = create_dir(options, "isam2-step-time")?;
+    let mut datasets = serde_json::Map::new();
+    for case in cases(options.fast) {
+        datasets.insert(case.name.to_string(), run_case(&case, &dir)?);
+    }
+    let summary = json!({
+        "isam2_params": "default (relinearise threshold 0.1, check every 10 steps, wildfire 0.001)",
+        "batch": "Levenberg-Marquardt (default SolverOptions), warm started from the previous re-solve",
+        "fast": options.fast,
+        "datasets": datasets,
+    });
+    fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    Ok(())
+}
+
+/// Replays one dataset, re-solves it in batch at its sizes, writes its
+/// files and prints its table; returns its summary.
+fn run_case(case: &Case, dir: &Path) -> AnyResult<serde_json::Value> {
+    let (full, _warnings) = diptych::datasets::embedded::read(case.name)?;
+    let graph = match case.poses {
+        Some(count) => {
+            let poses = poses_of(&full);
+            subgraph(&full, &poses, count.min(poses.len()), &full.values)
+        }
+        None => full,
+    };
     let mut steps = Vec::new();
-    let replay = replay_graph_with(&graph, &params, &ReplayOptions::default(), &mut |s| {
-        steps.push(s.clone())
-    })?;
+    let replay = replay_graph_with(
+        &graph,
+        &Isam2Params::default(),
+        &ReplayOptions::default(),
+        &mut |s| steps.push(s.clone()),
+    )?;
     let total = steps.len();
-    let mut sizes: Vec<usize> = (every..=total).step_by(every).collect();
+    let mut sizes: Vec<usize> = (case.every..=total).step_by(case.every).collect();
     if sizes.last() != Some(&total) {
         sizes.push(total);
     }
     let solves = batch_resolves(&graph, &sizes)?;
 
-    let dir = create_dir(options, "isam2-step-time")?;
-    write_step_csv(&dir.join("isam2_steps.csv"), &steps)?;
-    write_batch_csv(&dir.join("batch_resolves.csv"), &solves, &steps)?;
+    write_step_csv(&dir.join(format!("{}_isam2_steps.csv", case.stem)), &steps)?;
+    write_batch_csv(
+        &dir.join(format!("{}_batch_resolves.csv", case.stem)),
+        &solves,
+        &steps,
+    )?;
+    plot_step_times(
+        &dir.join(format!("{}_step_time.svg", case.stem)),
+        case.title,
+        &steps,
+        &solves,
+    )?;
 
     let all = millis(steps.iter().map(|s| s.time_s));
     let relin = millis(
@@ -212,13 +299,30 @@ pub(crate) fn run(options: &Options) -> AnyResult<()> {
     let at_sizes: Vec<f64> = solves.iter().map(|b| isam2_at(&steps, b.poses).0).collect();
     let batch = millis(solves.iter().map(|b| b.time_s));
     let last = solves.last().ok_or("no batch solve")?;
-    let summary = json!({
-        "dataset": "m3500",
-        "isam2_params": "default (relinearise threshold 0.1, check every 10 steps, wildfire 0.001)",
-        "batch": "Levenberg-Marquardt (default SolverOptions), warm started from the previous re-solve",
-        "resolve_every": every,
-        "fast": options.fast,
-        "steps": total,
+    let landmarks = graph
+        .values
+        .keys()
+        .filter(|k| !matches!(k, VarId::Pose(_)))
+        .count();
+    let every_step = batch_every_step_estimate(&solves, total);
+    print_table(
+        case,
+        &solves,
+        &steps,
+        &all,
+        &relin,
+        &plain,
+        replay.final_cost,
+    );
+    println!(
+        "isam2 total {:.3} s; a batch re-solve after every step would take about {every_step:.1} s (interpolated)",
+        replay.total_s
+    );
+    Ok(json!({
+        "poses": total,
+        "landmarks": landmarks,
+        "factors": graph.factors.len(),
+        "resolve_every": case.every,
         "isam2_step_ms": stats_json(&all),
         "isam2_relinearising_step_ms": stats_json(&relin),
         "isam2_other_step_ms": stats_json(&plain),
@@ -226,25 +330,16 @@ pub(crate) fn run(options: &Options) -> AnyResult<()> {
         "isam2_final_cost": replay.final_cost,
         "isam2_step_ms_at_resolve_sizes": stats_json(&at_sizes),
         "batch_resolve_ms": stats_json(&batch),
-        "batch_every_step_estimate_s": batch_every_step_estimate(&solves, total),
+        "batch_total_s": batch.iter().sum::<f64>() / 1e3,
+        "batch_every_step_estimate_s": every_step,
         "batch_final_cost_full_graph": last.final_cost,
         "batch_full_graph_ms": last.time_s * 1e3,
-    });
-    fs::write(
-        dir.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?,
-    )?;
-    plot_step_times(&dir.join("step_time.svg"), &steps, &solves)?;
-    print_isam2_table(&solves, &steps, &all, &relin, &plain, replay.final_cost);
-    println!(
-        "isam2 total {:.3} s; a batch re-solve after every step would take about {:.1} s (interpolated)",
-        replay.total_s,
-        batch_every_step_estimate(&solves, total)
-    );
-    Ok(())
+        "batch_full_graph_iterations": last.iterations,
+    }))
 }
 
-fn print_isam2_table(
+fn print_table(
+    case: &Case,
     solves: &[BatchSolve],
     steps: &[ReplayStep],
     all: &[f64],
@@ -252,7 +347,7 @@ fn print_isam2_table(
     plain: &[f64],
     isam2_cost: f64,
 ) {
-    println!("== isam2-step-time (m3500) ==");
+    println!("== isam2-step-time ({}) ==", case.name);
     println!("    poses  batch_ms  iters  isam2_step_ms  isam2_cum_ms");
     for b in solves {
         let (step, cumulative) = isam2_at(steps, b.poses);
@@ -284,7 +379,12 @@ fn print_isam2_table(
 
 /// Every iSAM2 step time (relinearising steps highlighted) and the batch
 /// re-solve times, against the step, on a logarithmic time axis.
-fn plot_step_times(path: &Path, steps: &[ReplayStep], solves: &[BatchSolve]) -> AnyResult<()> {
+fn plot_step_times(
+    path: &Path,
+    title: &str,
+    steps: &[ReplayStep],
+    solves: &[BatchSolve],
+) -> AnyResult<()> {
     register_font()?;
     let times = steps
         .iter()
@@ -295,7 +395,7 @@ fn plot_step_times(path: &Path, steps: &[ReplayStep], solves: &[BatchSolve]) -> 
     let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
-        .caption("Per-step time over M3500", ("sans-serif", 20))
+        .caption(format!("Per-step time over {title}"), ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(60)

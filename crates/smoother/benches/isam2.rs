@@ -1,14 +1,28 @@
-//! Full iSAM2 replays of M3500 and the parking garage, pose by pose in id
-//! order with default parameters.
+//! Full iSAM2 replays of M3500, the parking garage and Victoria Park, pose
+//! by pose in id order with default parameters. Victoria Park (6969 poses,
+//! 151 landmarks) takes seconds per replay, so every group keeps
+//! criterion's minimum of 10 samples, and Victoria Park's has a short
+//! warm-up.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use diptych_smoother::isam2::{Isam2Params, replay_graph};
 use std::hint::black_box;
+use std::time::Duration;
 
-fn replay(c: &mut Criterion) {
-    let mut group = c.benchmark_group("isam2_replay");
+/// Benchmarks the replays of `datasets` in one group of 10 samples, with
+/// `warm_up` and `measure` (long enough for 10 replays) times.
+fn bench_replay(
+    c: &mut Criterion,
+    group_name: &str,
+    datasets: &[&str],
+    warm_up: Duration,
+    measure: Duration,
+) {
+    let mut group = c.benchmark_group(group_name);
     group.sample_size(10);
-    for name in ["m3500", "garage"] {
+    group.warm_up_time(warm_up);
+    group.measurement_time(measure);
+    for &name in datasets {
         let graph = diptych_datasets::embedded::read(name)
             .unwrap_or_else(|e| panic!("embedded {name}: {e}"))
             .0;
@@ -21,6 +35,23 @@ fn replay(c: &mut Criterion) {
         });
     }
     group.finish();
+}
+
+fn replay(c: &mut Criterion) {
+    bench_replay(
+        c,
+        "isam2_replay",
+        &["m3500", "garage"],
+        Duration::from_secs(3),
+        Duration::from_secs(15),
+    );
+    bench_replay(
+        c,
+        "isam2_replay_long",
+        &["victoria-park"],
+        Duration::from_secs(1),
+        Duration::from_secs(30),
+    );
 }
 
 criterion_group!(benches, replay);
