@@ -136,6 +136,39 @@ fn nearest_neighbour_association_builds_a_consistent_map() {
 }
 
 #[test]
+fn screening_candidates_keeps_the_exact_nearest_neighbour_matches() {
+    let config = SimConfig {
+        seed: 11,
+        ..SimConfig::default()
+    };
+    let mut stream = simulate(&config).expect("simulate");
+    // The whole first lap, with clutter and the loop's re-observations.
+    stream.steps.truncate(320);
+    let association = Association::NearestNeighbour {
+        gate: 9.21,
+        new_landmark_gate: 13.8,
+    };
+    let exact = run(
+        &stream,
+        Isam2EstimatorConfig {
+            association,
+            screen_candidates: false,
+            ..Isam2EstimatorConfig::default()
+        },
+    );
+    let screened = run(
+        &stream,
+        Isam2EstimatorConfig {
+            association,
+            ..Isam2EstimatorConfig::default()
+        },
+    );
+    let matched = exact.associations().iter().flatten().flatten().count();
+    assert!(matched > 500, "only {matched} observations associated");
+    assert_eq!(exact.associations(), screened.associations());
+}
+
+#[test]
 fn odometry_controls_and_position_sensing_work_too() {
     let mut config = SimConfig {
         seed: 7,

@@ -25,7 +25,7 @@ use diptych_datasets::{
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{AnyMotionModel, AnySensorModel, Gaussian, MeasurementModel, compound};
 use nalgebra::{Matrix2, Matrix2x5, Matrix3, Matrix5, Vector2};
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, HashMap};
 
 /// How observations are matched to landmarks.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,9 +33,9 @@ pub enum Association {
     /// Use the dataset's correspondence (`Observation::landmark`); an
     /// observation without one (clutter) is ignored.
     Known,
-    /// Nearest landmark by Mahalanobis distance of the innovation (pose and
-    /// landmark marginals, their cross-covariance neglected, plus the
-    /// sensor noise): matched if the squared distance is below `gate`,
+    /// Nearest landmark by Mahalanobis distance of the innovation (the joint
+    /// marginal of the previous pose and the landmark, the step's motion
+    /// noise and the sensor noise): matched if the squared distance is below `gate`,
     /// a new landmark if no landmark is within `new_landmark_gate`, and
     /// discarded as ambiguous in between. Gates are chi-square quantiles
     /// with 2 degrees of freedom (9.21: 99%; 13.8: 99.9%).
@@ -60,6 +60,12 @@ pub struct Isam2EstimatorConfig {
     /// Whether [`OnlineEstimator::estimate`] computes landmark covariances
     /// (one marginal per landmark; default true).
     pub landmark_covariances: bool,
+    /// Whether nearest-neighbour association screens the landmarks in range
+    /// with a conservative bound before computing exact joint marginals
+    /// (default true; `false` computes the joint marginal of every landmark
+    /// in range, which is slower and gives the same matches whenever the
+    /// cached landmark marginals bound the current ones).
+    pub screen_candidates: bool,
 }
 
 impl Default for Isam2EstimatorConfig {
@@ -69,6 +75,7 @@ impl Default for Isam2EstimatorConfig {
             association: Association::Known,
             motion_variance_floor: 1e-10,
             landmark_covariances: true,
+            screen_candidates: true,
         }
     }
 }
@@ -141,6 +148,9 @@ pub struct Isam2Estimator {
     last_update: Option<UpdateResult>,
     /// The landmark given to each observation of each step (`None`: ignored).
     associations: Vec<Vec<Option<u64>>>,
+    /// Each landmark's marginal covariance when it was last a candidate
+    /// (nearest-neighbour association's screening bound).
+    landmark_covariances: HashMap<u64, Matrix2<f64>>,
 }
 
 impl Isam2Estimator {
@@ -155,6 +165,7 @@ impl Isam2Estimator {
             next_landmark: 0,
             last_update: None,
             associations: Vec::new(),
+            landmark_covariances: HashMap::new(),
         }
     }
 
@@ -232,27 +243,110 @@ impl Isam2Estimator {
             .ok_or_else(|| format!("no estimate of {:?}", X(self.pose)))
     }
 
-    /// The landmarks that may be in view of `pose`, with their estimates
-    /// and their joint covariances with the previous pose.
-    fn candidates(&self, setup: &Setup, pose: &Se2) -> Vec<Candidate> {
-        self.landmarks
+    /// The landmarks that may be matched to one of `observations` from the
+    /// predicted pose of `view`, with their estimates and their joint
+    /// covariances with the previous pose.
+    ///
+    /// Exact joint marginals are costly when many landmarks are in range, so
+    /// the landmarks are first screened with a lower bound of each
+    /// observation's squared Mahalanobis distance (after Kaess and Dellaert's
+    /// conservative covariances for data association): for any joint
+    /// covariance `Sigma`, `[A B] Sigma [A B]^T <= 2 (A Sigma_pp A^T + B
+    /// Sigma_ll B^T)`, and a landmark's marginal only shrinks as factors are
+    /// added, so the innovation covariance built from that bound, the current
+    /// pose marginal and the landmark's last computed marginal is no smaller
+    /// than the true one. A landmark whose bound is beyond the new-landmark
+    /// gate for every observation can be neither matched nor ambiguous and is
+    /// dropped; the joint marginal of the previous pose and the rest is then
+    /// computed in one walk of the Bayes tree, and their cached marginals
+    /// refreshed from it.
+    fn candidates(
+        &mut self,
+        setup: &Setup,
+        view: &View<'_>,
+        observations: &[Observation],
+    ) -> Vec<Candidate> {
+        let Association::NearestNeighbour {
+            new_landmark_gate, ..
+        } = self.config.association
+        else {
+            return Vec::new();
+        };
+        let pose = view.pose;
+        let near: Vec<(u64, Vector2<f64>)> = self
+            .landmarks
             .iter()
-            .filter_map(|&id| {
-                let Some(Value::Point2(l)) = self.isam.estimate_of(L(id)) else {
-                    return None;
-                };
-                if pose.inverse_act(&l).norm() > 1.2 * setup.max_range + 1.0 {
-                    return None;
+            .filter_map(|&id| match self.isam.estimate_of(L(id)) {
+                Some(Value::Point2(l))
+                    if pose.inverse_act(&l).norm() <= 1.2 * setup.max_range + 1.0 =>
+                {
+                    Some((id, l))
                 }
-                let joint = self
-                    .isam
-                    .joint_marginal_covariance(X(self.pose), L(id))
-                    .ok()?;
-                Some(Candidate {
+                _ => None,
+            })
+            .collect();
+        if near.is_empty() {
+            return Vec::new();
+        }
+        let Ok(pose_cov) = self.isam.marginal_covariance(X(self.pose)) else {
+            return Vec::new();
+        };
+        let pose_cov = Matrix3::from_fn(|i, j| pose_cov[(i, j)]);
+        let mut screened = Vec::with_capacity(near.len());
+        for (id, position) in near {
+            if !self.config.screen_candidates {
+                screened.push((id, position));
+                continue;
+            }
+            let landmark_cov = match self.landmark_covariances.get(&id) {
+                Some(c) => *c,
+                None => match self.isam.marginal_covariance(L(id)) {
+                    Ok(c) => Matrix2::from_fn(|i, j| c[(i, j)]),
+                    Err(_) => continue,
+                },
+            };
+            let (predicted, h_pose, h_landmark) =
+                setup.sensing.predict_with_jacobians(pose, &position);
+            let a = h_pose * view.transport;
+            let bound = (a * pose_cov * a.transpose()
+                + h_landmark * landmark_cov * h_landmark.transpose())
+                * 2.0
+                + h_pose * view.motion * h_pose.transpose()
+                + setup.sensing.noise().covariance();
+            let Some(bound_inv) = bound.try_inverse() else {
+                screened.push((id, position));
+                continue;
+            };
+            let reachable = observations.iter().any(|obs| {
+                let innovation = setup.sensing.residual(&obs.z, &predicted);
+                (innovation.transpose() * bound_inv * innovation)[(0, 0)] < new_landmark_gate
+            });
+            if reachable {
+                screened.push((id, position));
+            }
+        }
+        if screened.is_empty() {
+            return Vec::new();
+        }
+        let keys: Vec<VarId> = std::iter::once(X(self.pose))
+            .chain(screened.iter().map(|&(id, _)| L(id)))
+            .collect();
+        let Ok(joint) = self.isam.joint_covariance(&keys) else {
+            return Vec::new();
+        };
+        screened
+            .iter()
+            .enumerate()
+            .map(|(i, &(id, position))| {
+                let at = |r: usize| if r < 3 { r } else { 3 + 2 * i + (r - 3) };
+                let joint = Matrix5::from_fn(|r, c| joint[(at(r), at(c))]);
+                self.landmark_covariances
+                    .insert(id, joint.fixed_view::<2, 2>(3, 3).into_owned());
+                Candidate {
                     id,
-                    position: l,
-                    joint: Matrix5::from_fn(|i, j| joint[(i, j)]),
-                })
+                    position,
+                    joint,
+                }
             })
             .collect()
     }
@@ -321,16 +415,14 @@ impl Isam2Estimator {
         let motion_noise =
             Gaussian::from_covariance(motion_cov).map_err(|e| format!("motion covariance: {e}"))?;
         let z = previous.between(&predicted);
-        let candidates = match self.config.association {
-            Association::Known => Vec::new(),
-            Association::NearestNeighbour { .. } => self.candidates(&setup, &predicted),
-        };
-        let view = View {
+        let mut view = View {
             pose: &predicted,
             transport: z.inverse().adjoint(),
             motion: motion_cov,
-            candidates: &candidates,
+            candidates: &[],
         };
+        let candidates = self.candidates(&setup, &view, &step.observations);
+        view.candidates = &candidates;
         let k = self.pose + 1;
         let mut values: Values = [(X(k), Value::Pose2(predicted))].into_iter().collect();
         let mut factors: Vec<Box<dyn GraphFactor>> = vec![Box::new(BinaryFactor::new(
@@ -385,6 +477,7 @@ impl OnlineEstimator for Isam2Estimator {
         self.next_landmark = 0;
         self.last_update = None;
         self.associations.clear();
+        self.landmark_covariances.clear();
         self.setup = self.start(stream);
     }
 
