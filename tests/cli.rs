@@ -161,3 +161,54 @@ fn fastslam_tracks_a_simulated_loop() {
     let ate = v["ate_m"].as_f64().expect("ate_m");
     assert!(ate < 1.0, "ATE {ate} m");
 }
+
+#[test]
+fn compare_reports_estimators_over_the_time_limit_as_timed_out() {
+    let v = json(&[
+        "compare",
+        "sim:loop",
+        "--estimators",
+        "isam2,ekf",
+        "--runs",
+        "1",
+        "--time-limit",
+        "1e-9",
+        "--json",
+        "--quiet",
+    ]);
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 2);
+    for run in runs {
+        assert_eq!(run["status"], "timed_out", "{run}");
+        assert_eq!(run["completed_steps"], 1, "{run}");
+    }
+    let out = diptych(&["compare", "sim:loop", "--time-limit", "0", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("time limit must be positive"), "{stderr}");
+}
+
+#[test]
+fn sequential_compare_measures_each_estimator_s_memory() {
+    let v = json(&[
+        "compare",
+        "sim:loop",
+        "--estimators",
+        "isam2,ekf",
+        "--runs",
+        "1",
+        "--sequential",
+        "--json",
+        "--quiet",
+    ]);
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 2);
+    for run in runs {
+        assert_eq!(run["status"], "completed", "{run}");
+        // The peak is read from /proc on Linux and not measured elsewhere.
+        if cfg!(target_os = "linux") {
+            let peak = run["metrics"]["peak_memory_bytes"].as_u64();
+            assert!(peak.is_some_and(|b| b > 0), "{run}");
+        }
+    }
+}

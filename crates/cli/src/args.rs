@@ -132,6 +132,11 @@ pub struct CompareArgs {
     /// report it as timed out (checked between steps).
     #[arg(long, value_name = "SECONDS")]
     pub time_limit: Option<f64>,
+    /// Run the estimators one after another instead of in parallel: slower,
+    /// but each one's step times are free of the others' contention and its
+    /// peak memory is measured on its own (`peak_memory_bytes`).
+    #[arg(long)]
+    pub sequential: bool,
     /// Write metrics, trajectories, figures and report.html into this directory.
     #[arg(long)]
     pub report: Option<PathBuf>,

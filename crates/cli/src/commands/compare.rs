@@ -42,6 +42,7 @@ fn config(args: &CompareArgs, source: &StreamSource) -> Result<CompareConfig, Cl
         seed: args.seed,
         noise_scale: args.noise_scale,
         time_limit: args.time_limit,
+        sequential: args.sequential,
         ..CompareConfig::default()
     };
     if let Some(names) = &args.estimators {
@@ -104,6 +105,7 @@ pub fn demo(args: &DemoArgs) -> Result<(), CliError> {
         noise_scale: 1.0,
         association: None,
         time_limit: None,
+        sequential: false,
         report: Some(args.report.clone()),
         json: false,
         quiet: args.quiet,
