@@ -411,14 +411,11 @@ fn smoother_error(e: impl std::fmt::Display) -> EvalError {
 }
 
 /// Initial values of the stream's graph taken from an online estimate:
-/// its poses, its landmarks under known association (their ids are the
-/// graph's), and every other landmark from its first observation at the
-/// estimated poses. `None` if the trajectory does not cover every pose.
-fn warm_start(
-    graph: &PoseGraph,
-    outcome: &OnlineOutcome,
-    association: AssociationMode,
-) -> Option<Values> {
+/// its poses, its landmarks when `shared_ids` (their ids are the graph's:
+/// known association, or the graph built from this estimator's own
+/// associations), and every other landmark from its first observation at
+/// the estimated poses. `None` if the trajectory does not cover every pose.
+fn warm_start(graph: &PoseGraph, outcome: &OnlineOutcome, shared_ids: bool) -> Option<Values> {
     let poses = graph
         .values
         .keys()
@@ -432,7 +429,7 @@ fn warm_start(
     for (k, pose) in (0u64..).zip(&outcome.trajectory) {
         warm.values.insert(VarId::Pose(k), Value::Pose2(*pose));
     }
-    if association == AssociationMode::Known {
+    if shared_ids {
         for (id, p) in &outcome.landmarks {
             if graph.values.contains_key(&VarId::Landmark(*id)) {
                 warm.values.insert(VarId::Landmark(*id), Value::Point2(*p));
@@ -445,10 +442,42 @@ fn warm_start(
         .then(|| warm.values.into_iter().collect())
 }
 
+/// The stream with the landmark ids that the completed iSAM2 run of
+/// `online` gave its observations (`None` for those it ignored), or `None`
+/// if there is no such run or its associations do not cover the stream.
+fn relabelled_by_isam2(stream: &Stream, online: &[Produced]) -> Option<Stream> {
+    let chosen = online
+        .iter()
+        .find(|p| p.kind == EstimatorKind::Isam2 && p.outcome.status == RunStatus::Completed)?
+        .outcome
+        .associations
+        .as_ref()?;
+    if chosen.len() != stream.steps.len()
+        || stream
+            .steps
+            .iter()
+            .zip(chosen)
+            .any(|(step, ids)| step.observations.len() != ids.len())
+    {
+        return None;
+    }
+    let mut relabelled = stream.clone();
+    for (step, ids) in relabelled.steps.iter_mut().zip(chosen) {
+        for (observation, id) in step.observations.iter_mut().zip(ids) {
+            observation.landmark = *id;
+        }
+    }
+    Some(relabelled)
+}
+
 /// The batch smoother on the stream's pose graph, started from the
 /// cheapest (in that graph) of: the dead-reckoned values and a warm start
 /// ([`warm_start`]) from each completed online estimate in `online` (ties
-/// go to the earlier candidate, dead reckoning first). A solve longer than
+/// go to the earlier candidate, dead reckoning first). Under known
+/// association the graph's landmarks are the dataset's; under
+/// maximum-likelihood association they are those iSAM2 chose, when it
+/// completed the run ([`relabelled_by_isam2`]; the smoother does not
+/// associate by itself), and the dataset's otherwise. A solve longer than
 /// `time_limit` is marked timed out.
 fn run_batch(
     stream: &Stream,
@@ -456,7 +485,11 @@ fn run_batch(
     association: AssociationMode,
     time_limit: Option<Duration>,
 ) -> Result<(OnlineOutcome, SolveSummary), EvalError> {
-    let graph = stream_to_pose_graph(stream)?;
+    let relabelled = match association {
+        AssociationMode::Known => None,
+        AssociationMode::MaximumLikelihood => relabelled_by_isam2(stream, online),
+    };
+    let graph = stream_to_pose_graph(relabelled.as_ref().unwrap_or(stream))?;
     let mut problem = Problem::from_graph(&graph).map_err(smoother_error)?;
     let dead_reckoning_cost = problem.cost().map_err(smoother_error)?;
     let mut start = (BatchStart::DeadReckoning, dead_reckoning_cost, None);
@@ -464,7 +497,9 @@ fn run_batch(
         .iter()
         .filter(|p| p.outcome.status == RunStatus::Completed)
     {
-        let Some(values) = warm_start(&graph, &p.outcome, association) else {
+        let shared_ids = association == AssociationMode::Known
+            || (relabelled.is_some() && p.kind == EstimatorKind::Isam2);
+        let Some(values) = warm_start(&graph, &p.outcome, shared_ids) else {
             continue;
         };
         if let Ok(cost) = problem.cost_at(&values)
@@ -680,10 +715,19 @@ fn notes(stream: &Stream, config: &CompareConfig) -> Vec<String> {
     if truth.is_none_or(|t| t.landmarks.is_empty()) {
         notes.push("no true landmarks: no map error".into());
     }
-    if config.estimators.contains(&EstimatorKind::Batch) && !has_ids(stream) {
-        notes.push(
-            "the stream has no landmark ids: the batch smoother's graph holds odometry only".into(),
-        );
+    let batch_takes_isam2_ids = config.association == AssociationMode::MaximumLikelihood
+        && config.estimators.contains(&EstimatorKind::Isam2);
+    if config.estimators.contains(&EstimatorKind::Batch) {
+        if batch_takes_isam2_ids {
+            notes.push(
+                "the batch smoother's landmarks are those iSAM2's association chose (the dataset's if iSAM2 did not complete)".into(),
+            );
+        } else if !has_ids(stream) {
+            notes.push(
+                "the stream has no landmark ids: the batch smoother's graph holds odometry only"
+                    .into(),
+            );
+        }
     }
     if config.association == AssociationMode::MaximumLikelihood {
         notes.push("graph cost is scored under known association only".into());

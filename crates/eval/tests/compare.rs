@@ -454,6 +454,41 @@ fn maximum_likelihood_association_is_scored_against_the_truth() {
 }
 
 #[test]
+fn under_maximum_likelihood_the_batch_smoother_solves_isam2_s_associations() {
+    let source = StreamSource::Simulated(small_loop());
+    let config = CompareConfig {
+        association: AssociationMode::MaximumLikelihood,
+        runs: 1,
+        ..config(vec![EstimatorKind::Isam2, EstimatorKind::Batch])
+    };
+    let result = run_comparison(&source, &config, &Progress::Quiet).expect("runs");
+    let ids = |kind: EstimatorKind| -> Vec<u64> {
+        let record = result.records_of(kind).next().expect("one run");
+        let mut ids: Vec<u64> = record.landmarks.iter().map(|(id, _)| *id).collect();
+        ids.sort_unstable();
+        ids
+    };
+    let isam2 = ids(EstimatorKind::Isam2);
+    assert!(isam2.len() >= 20, "iSAM2 mapped {} landmarks", isam2.len());
+    assert_eq!(ids(EstimatorKind::Batch), isam2);
+    let ate = |kind| result.mean_metric(kind, "ate_rmse_m").expect("truth poses");
+    let (batch, online) = (ate(EstimatorKind::Batch), ate(EstimatorKind::Isam2));
+    assert!(batch < 0.5, "batch ATE {batch} m");
+    assert!(
+        batch <= online * 1.2 + 0.05,
+        "batch {batch} m, iSAM2 {online} m"
+    );
+    assert!(
+        result
+            .notes
+            .iter()
+            .any(|n| n.contains("iSAM2's association")),
+        "{:?}",
+        result.notes
+    );
+}
+
+#[test]
 fn loop_closure_falls_back_to_the_return_to_start() {
     let mut stream = simulate(&small_loop()).expect("simulates");
     let by_ids = diptych_eval::find_loop_closure(&stream, 40, 1.0).expect("re-observation");
