@@ -162,23 +162,28 @@ fn fastslam_tracks_a_simulated_loop() {
     assert!(ate < 1.0, "ATE {ate} m");
 }
 
-#[test]
-fn compare_reports_estimators_over_the_time_limit_as_timed_out() {
-    let v = json(&[
+/// The per-run records of `diptych compare sim:loop` with iSAM2 and
+/// EKF-SLAM, one run, and the `extra` flags.
+fn compare_runs(extra: &[&str]) -> Vec<Value> {
+    let mut args = vec![
         "compare",
         "sim:loop",
         "--estimators",
         "isam2,ekf",
         "--runs",
         "1",
-        "--time-limit",
-        "1e-9",
         "--json",
         "--quiet",
-    ]);
-    let runs = v["runs"].as_array().expect("runs");
+    ];
+    args.extend_from_slice(extra);
+    let runs = json(&args)["runs"].as_array().expect("runs").clone();
     assert_eq!(runs.len(), 2);
-    for run in runs {
+    runs
+}
+
+#[test]
+fn compare_reports_estimators_over_the_time_limit_as_timed_out() {
+    for run in compare_runs(&["--time-limit", "1e-9"]) {
         assert_eq!(run["status"], "timed_out", "{run}");
         assert_eq!(run["completed_steps"], 1, "{run}");
     }
@@ -190,20 +195,7 @@ fn compare_reports_estimators_over_the_time_limit_as_timed_out() {
 
 #[test]
 fn sequential_compare_measures_each_estimator_s_memory() {
-    let v = json(&[
-        "compare",
-        "sim:loop",
-        "--estimators",
-        "isam2,ekf",
-        "--runs",
-        "1",
-        "--sequential",
-        "--json",
-        "--quiet",
-    ]);
-    let runs = v["runs"].as_array().expect("runs");
-    assert_eq!(runs.len(), 2);
-    for run in runs {
+    for run in compare_runs(&["--sequential"]) {
         assert_eq!(run["status"], "completed", "{run}");
         // The peak is read from /proc on Linux and not measured elsewhere.
         if cfg!(target_os = "linux") {
