@@ -244,11 +244,8 @@ impl TrackedEstimator for Isam2Estimator {
                 Se2::right_jacobian(&Vector3::from_column_slice(d))
             });
         let covariance = self
-            .isam()
-            .marginal_covariance(key)
-            .ok()
-            .filter(|m| m.shape() == (3, 3))
-            .map(|m| jacobian * Matrix3::from_fn(|i, j| m[(i, j)]) * jacobian.transpose());
+            .latest_pose_marginal()
+            .map(|m| jacobian * m * jacobian.transpose());
         Snapshot {
             pose,
             mean: pose,

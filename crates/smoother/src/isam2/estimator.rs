@@ -25,6 +25,7 @@ use diptych_datasets::{
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{AnyMotionModel, AnySensorModel, Gaussian, MeasurementModel, compound};
 use nalgebra::{Matrix2, Matrix2x5, Matrix3, Matrix5, Vector2};
+use std::cell::OnceCell;
 use std::collections::{BTreeSet, HashMap};
 
 /// How observations are matched to landmarks.
@@ -151,6 +152,9 @@ pub struct Isam2Estimator {
     /// Each landmark's marginal covariance when it was last a candidate
     /// (nearest-neighbour association's screening bound).
     landmark_covariances: HashMap<u64, Matrix2<f64>>,
+    /// The newest pose's marginal covariance, computed at most once between
+    /// updates ([`Isam2Estimator::latest_pose_marginal`]).
+    pose_marginal: OnceCell<Option<Matrix3<f64>>>,
 }
 
 impl Isam2Estimator {
@@ -166,6 +170,7 @@ impl Isam2Estimator {
             last_update: None,
             associations: Vec::new(),
             landmark_covariances: HashMap::new(),
+            pose_marginal: OnceCell::new(),
         }
     }
 
@@ -179,6 +184,21 @@ impl Isam2Estimator {
     /// The key of the newest pose, `X(k)` after step `k`.
     pub fn latest_pose_key(&self) -> VarId {
         X(self.pose)
+    }
+
+    /// The marginal covariance of the newest pose from the Bayes tree, in
+    /// the right tangent `[x, y, theta]` at its linearisation point (`None`
+    /// if the pose is held fixed). Computed once after each step and kept
+    /// until the next, so the runner's per-step snapshot, the estimate and
+    /// the next step's association share one walk of the tree.
+    pub fn latest_pose_marginal(&self) -> Option<Matrix3<f64>> {
+        *self.pose_marginal.get_or_init(|| {
+            self.isam
+                .marginal_covariance(X(self.pose))
+                .ok()
+                .filter(|m| m.shape() == (3, 3))
+                .map(|m| Matrix3::from_fn(|i, j| m[(i, j)]))
+        })
     }
 
     /// What the last step's iSAM2 update did.
@@ -288,10 +308,9 @@ impl Isam2Estimator {
         if near.is_empty() {
             return Vec::new();
         }
-        let Ok(pose_cov) = self.isam.marginal_covariance(X(self.pose)) else {
+        let Some(pose_cov) = self.latest_pose_marginal() else {
             return Vec::new();
         };
-        let pose_cov = Matrix3::from_fn(|i, j| pose_cov[(i, j)]);
         let mut screened = Vec::with_capacity(near.len());
         for (id, position) in near {
             if !self.config.screen_candidates {
@@ -458,6 +477,7 @@ impl Isam2Estimator {
             }
         };
         self.last_update = Some(result);
+        self.pose_marginal = OnceCell::new();
         self.pose = k;
         self.landmarks.extend(new_landmarks);
         self.associations.push(chosen);
@@ -478,6 +498,7 @@ impl OnlineEstimator for Isam2Estimator {
         self.last_update = None;
         self.associations.clear();
         self.landmark_covariances.clear();
+        self.pose_marginal = OnceCell::new();
         self.setup = self.start(stream);
     }
 
@@ -496,11 +517,7 @@ impl OnlineEstimator for Isam2Estimator {
                 _ => None,
             })
             .collect();
-        let pose_covariance = self
-            .isam
-            .marginal_covariance(X(self.pose))
-            .ok()
-            .map(|m| Matrix3::from_fn(|i, j| m[(i, j)]));
+        let pose_covariance = self.latest_pose_marginal();
         let landmark_covariances = self
             .config
             .landmark_covariances

@@ -17,7 +17,6 @@
 //! each variable's right tangent at its linearisation point.
 
 use super::Isam2Error;
-use super::dense::lower_inverse;
 use super::engine::Isam2;
 use crate::error::SmootherError;
 use diptych_datasets::VarId;
@@ -104,7 +103,17 @@ impl Isam2 {
             cov: DMatrix::zeros(0, 0),
         };
         for &c in &order {
-            joint = self.extend(joint, c);
+            let needed: Vec<usize> = self
+                .tree
+                .clique(c)
+                .frontals
+                .iter()
+                .copied()
+                .filter(|v| targets.contains(v) || uses.get(v).is_some_and(|&u| u > 0))
+                .collect();
+            if !needed.is_empty() {
+                joint = self.extend(joint, c, &needed);
+            }
             for &v in &self.tree.clique(c).separator {
                 if let Some(u) = uses.get_mut(&v) {
                     *u -= 1;
@@ -154,32 +163,65 @@ impl Isam2 {
         order
     }
 
-    /// Adds the frontal variables of clique `c` to `joint`, which holds the
-    /// clique's separator.
-    fn extend(&self, joint: Joint, c: usize) -> Joint {
+    /// Adds the frontal variables `needed` of clique `c` (in frontal order)
+    /// to `joint`, which holds the clique's separator.
+    ///
+    /// Only the columns `N` of `L_FF^-1` that belong to `needed` are formed,
+    /// by forward substitution (`X = L_FF^-1 E_N`, `O(|F|^2 |N|)` instead of
+    /// the `O(|F|^3)` of the whole inverse): `(R^T R)^-1` restricted to `N`
+    /// is `X^T X` and the rows `N` of the gain `K = L_FF^-T L_SF^T` are
+    /// `X^T L_SF^T`. A large clique (the root, where recent poses and the
+    /// landmarks they see meet) is thus cheap to pass when only a few of its
+    /// variables are asked for.
+    fn extend(&self, joint: Joint, c: usize, needed: &[usize]) -> Joint {
         let clique = self.tree.clique(c);
         let fd = clique.frontal_dim;
-        let sd = clique.conditional.nrows() - fd;
-        let l_inverse = lower_inverse(&clique.conditional, fd);
-        let conditional = l_inverse.tr_mul(&l_inverse);
+        let rows_l = clique.conditional.nrows();
+        let sd = rows_l - fd;
+        let mut columns = Vec::new();
+        let mut offset = 0;
+        for &v in &clique.frontals {
+            if needed.contains(&v) {
+                columns.extend(offset..offset + self.dims[v]);
+            }
+            offset += self.dims[v];
+        }
+        let n = columns.len();
+        let l = clique.conditional.as_slice();
+        let mut x = DMatrix::<f64>::zeros(fd, n);
+        for (j, &col) in columns.iter().enumerate() {
+            let b = &mut x.as_mut_slice()[j * fd..(j + 1) * fd];
+            b[col] = 1.0;
+            for k in col..fd {
+                let l_col = &l[k * rows_l..k * rows_l + fd];
+                let xk = b[k] / l_col[k];
+                b[k] = xk;
+                if xk != 0.0 {
+                    for (bi, li) in b[k + 1..].iter_mut().zip(&l_col[k + 1..]) {
+                        *bi -= li * xk;
+                    }
+                }
+            }
+        }
+        let conditional = x.tr_mul(&x);
         let t = joint.cov.nrows();
-        let mut cov = DMatrix::zeros(fd + t, fd + t);
+        let mut cov = DMatrix::zeros(n + t, n + t);
         if sd == 0 {
-            cov.view_mut((0, 0), (fd, fd)).copy_from(&conditional);
+            cov.view_mut((0, 0), (n, n)).copy_from(&conditional);
         } else {
             let l_sf = clique.conditional.view((fd, 0), (sd, fd));
-            let gain = l_inverse.transpose() * l_sf.transpose();
+            let gain = (l_sf * &x).transpose();
             let rows = joint.rows_of(&clique.separator, &self.dims);
             let sep_with_all = DMatrix::from_fn(sd, t, |i, j| joint.cov[(rows[i], j)]);
             let cross = -(&gain * sep_with_all);
             let sep_cov = DMatrix::from_fn(sd, sd, |i, j| joint.cov[(rows[i], rows[j])]);
             let frontal = conditional + &gain * sep_cov * gain.transpose();
-            cov.view_mut((0, 0), (fd, fd)).copy_from(&frontal);
-            cov.view_mut((0, fd), (fd, t)).copy_from(&cross);
-            cov.view_mut((fd, 0), (t, fd)).copy_from(&cross.transpose());
+            cov.view_mut((0, 0), (n, n)).copy_from(&frontal);
+            cov.view_mut((0, n), (n, t)).copy_from(&cross);
+            cov.view_mut((n, 0), (t, n)).copy_from(&cross.transpose());
         }
-        cov.view_mut((fd, fd), (t, t)).copy_from(&joint.cov);
-        let vars: Vec<usize> = clique.frontals.iter().chain(&joint.vars).copied().collect();
+        cov.view_mut((n, n), (t, t)).copy_from(&joint.cov);
+        let vars: Vec<usize> = needed.iter().chain(&joint.vars).copied().collect();
         let offsets = offsets_of(&vars, &self.dims);
         Joint { vars, offsets, cov }
     }
