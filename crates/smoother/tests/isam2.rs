@@ -1,18 +1,30 @@
 //! iSAM2 against batch Gauss-Newton and dense linear algebra on random
-//! small graphs: estimates, factor removal, marginals, unconstrained poses.
+//! small graphs: estimates, factor removal, marginals, unconstrained poses,
+//! with both clique factorisations.
 
 mod isam2_common;
 
 use diptych_datasets::{FactorKind, Value};
 use diptych_geometry::LieGroup;
 use diptych_smoother::factors::from_kind;
-use diptych_smoother::isam2::{Isam2, Isam2Error, Isam2Params};
+use diptych_smoother::isam2::{Factorization, Isam2, Isam2Error, Isam2Params};
 use diptych_smoother::{
     GraphFactor, L, Method, Problem, SmootherError, SolverOptions, StoppingCriteria, Values, X,
     optimize,
 };
 use isam2_common::{dense_system, feed, gauss_newton_step, max_difference, random_world};
 use nalgebra::DMatrix;
+
+/// Both clique factorisations.
+const FACTORIZATIONS: [Factorization; 2] = [Factorization::Cholesky, Factorization::Qr];
+
+/// Exact parameters (every update a Gauss-Newton step) with `factorization`.
+fn exact(factorization: Factorization) -> Isam2Params {
+    Isam2Params {
+        factorization,
+        ..Isam2Params::exact()
+    }
+}
 
 /// Batch Gauss-Newton to convergence on `factors` from `initial`.
 fn batch_optimum(factors: &[FactorKind], initial: &Values) -> Values {
@@ -58,25 +70,34 @@ fn reordered(estimate: &Values, reference: &Values) -> Values {
 
 #[test]
 fn every_exact_update_is_one_gauss_newton_step_of_the_whole_graph() {
-    for (seed, landmarks) in [(1, 0), (2, 6), (3, 10)] {
+    for (factorization, (seed, landmarks)) in FACTORIZATIONS
+        .into_iter()
+        .flat_map(|f| [(1, 0), (2, 6), (3, 10)].map(|world| (f, world)))
+    {
         let world = random_world(seed, 25, 0.3, landmarks);
-        let mut isam = Isam2::new(Isam2Params::exact());
+        let mut isam = Isam2::new(exact(factorization));
         let mut all = Vec::new();
         for step in &world.steps {
             feed(&mut isam, &step.factors);
             all.extend(step.factors.iter().copied());
             let expected = gauss_newton_step(&all, isam.linearization_point());
             let difference = max_difference(&expected, &isam.calculate_estimate());
-            assert!(difference < 1e-9, "seed {seed}: {difference:e}");
+            assert!(
+                difference < 1e-9,
+                "{factorization:?}, seed {seed}: {difference:e}"
+            );
         }
     }
 }
 
 #[test]
 fn exact_isam2_equals_a_batch_solve_after_every_step() {
-    for (seed, landmarks) in [(4, 0), (5, 8)] {
+    for (factorization, (seed, landmarks)) in FACTORIZATIONS
+        .into_iter()
+        .flat_map(|f| [(4, 0), (5, 8)].map(|world| (f, world)))
+    {
         let world = random_world(seed, 20, 0.35, landmarks);
-        let mut isam = Isam2::new(Isam2Params::exact());
+        let mut isam = Isam2::new(exact(factorization));
         let mut all = Vec::new();
         let mut loops = 0;
         for step in &world.steps {
@@ -87,7 +108,10 @@ fn exact_isam2_equals_a_batch_solve_after_every_step() {
             let estimate = isam.calculate_estimate();
             let batch = batch_optimum(&all, &estimate);
             let difference = max_difference(&batch, &estimate);
-            assert!(difference < 1e-9, "seed {seed}: {difference:e}");
+            assert!(
+                difference < 1e-9,
+                "{factorization:?}, seed {seed}: {difference:e}"
+            );
         }
         assert!(loops > 0, "seed {seed} has loop closures");
     }
@@ -132,8 +156,16 @@ fn default_parameters_stay_close_to_the_batch_optimum() {
 
 #[test]
 fn removing_a_wrong_loop_closure_equals_a_batch_solve_without_it() {
+    for factorization in FACTORIZATIONS {
+        remove_a_wrong_loop_closure(factorization);
+    }
+}
+
+/// A wrong loop closure added, then removed, leaves the batch optimum of
+/// the graph without it (with exact parameters and `factorization`).
+fn remove_a_wrong_loop_closure(factorization: Factorization) {
     let world = random_world(7, 20, 0.3, 4);
-    let mut isam = Isam2::new(Isam2Params::exact());
+    let mut isam = Isam2::new(exact(factorization));
     let mut kept = Vec::new();
     for step in &world.steps[..15] {
         feed(&mut isam, &step.factors);
@@ -187,7 +219,15 @@ fn block(cov: &DMatrix<f64>, offsets: &[usize], slots: &[usize]) -> DMatrix<f64>
 
 #[test]
 fn marginals_from_the_bayes_tree_match_the_dense_inverse() {
-    for params in [Isam2Params::exact(), Isam2Params::default()] {
+    for params in FACTORIZATIONS.into_iter().flat_map(|factorization| {
+        [
+            exact(factorization),
+            Isam2Params {
+                factorization,
+                ..Isam2Params::default()
+            },
+        ]
+    }) {
         let world = random_world(8, 30, 0.3, 8);
         let mut isam = Isam2::new(params);
         let mut all = Vec::new();
@@ -223,8 +263,18 @@ fn marginals_from_the_bayes_tree_match_the_dense_inverse() {
 
 #[test]
 fn a_pose_constrained_only_by_a_later_factor_is_held_and_named() {
+    for factorization in FACTORIZATIONS {
+        hold_a_late_constrained_pose(factorization);
+    }
+}
+
+/// A pose that arrives without a factor (CSAIL-like ordering) is held at
+/// its initial value and named, until a later factor constrains it; then
+/// the estimate is the batch optimum (with exact parameters and
+/// `factorization`).
+fn hold_a_late_constrained_pose(factorization: Factorization) {
     let world = random_world(9, 12, 0.0, 0);
-    let mut isam = Isam2::new(Isam2Params::exact());
+    let mut isam = Isam2::new(exact(factorization));
     let mut all = Vec::new();
     for step in &world.steps[..5] {
         feed(&mut isam, &step.factors);

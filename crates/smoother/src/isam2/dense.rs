@@ -1,12 +1,14 @@
 //! Dense kernels of a clique: partial Cholesky elimination with pivot
-//! regularisation, and the triangular solves of back-substitution and
-//! covariance recovery.
+//! regularisation, the triangular solve of back-substitution, and a dot
+//! product.
 
 use nalgebra::{DMatrix, DVector};
 
 /// A pivot below this fraction of the column's original diagonal (or a
-/// zero diagonal) means that nothing constrains the direction.
-const RELATIVE_PIVOT_TOLERANCE: f64 = 1e-10;
+/// zero diagonal) means that nothing constrains the direction (for QR:
+/// a squared diagonal of `R` below this fraction of the squared norm of
+/// the column's stacked rows).
+pub(crate) const RELATIVE_PIVOT_TOLERANCE: f64 = 1e-10;
 
 /// Information given to an unconstrained direction: one over the tangent
 /// unit squared (metres or radians).
@@ -24,11 +26,34 @@ pub(crate) const REGULARIZING_INFORMATION: f64 = 1.0;
 /// [`REGULARIZING_INFORMATION`] added to its non-negative part, so that the
 /// factorised matrix is the input plus a non-negative diagonal. Returns the
 /// columns whose pivot was regularised.
+///
+/// On x86-64 processors with AVX2 the same code runs compiled for AVX2
+/// (chosen at run time): the elementwise loops are vectorised four wide
+/// instead of two, with the same operations in the same order, hence the
+/// same numbers bit for bit.
 pub(crate) fn partial_cholesky(
     m: &mut DMatrix<f64>,
     eta: &mut DVector<f64>,
     f: usize,
 ) -> Vec<usize> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor supports AVX2, checked just above.
+        return unsafe { partial_cholesky_avx2(m, eta, f) };
+    }
+    partial_cholesky_inlined(m, eta, f)
+}
+
+/// [`partial_cholesky`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn partial_cholesky_avx2(m: &mut DMatrix<f64>, eta: &mut DVector<f64>, f: usize) -> Vec<usize> {
+    partial_cholesky_inlined(m, eta, f)
+}
+
+/// The body of [`partial_cholesky`], inlined into each of its compilations.
+#[inline(always)]
+fn partial_cholesky_inlined(m: &mut DMatrix<f64>, eta: &mut DVector<f64>, f: usize) -> Vec<usize> {
     let original: Vec<f64> = (0..f).map(|k| m[(k, k)]).collect();
     let mut regularized = Vec::new();
     let mut a = 0;
@@ -49,6 +74,7 @@ const PANEL_WIDTH: usize = 32;
 /// pivots against the `original` diagonal), solves the rows below it, and
 /// subtracts the panel's outer product from the lower triangle of the
 /// trailing block.
+#[inline(always)]
 fn eliminate_panel(
     m: &mut DMatrix<f64>,
     eta: &mut DVector<f64>,
@@ -121,6 +147,7 @@ fn eliminate_panel(
 /// is the block of rows `b..n` and columns `a..b`. Each trailing column is
 /// updated by eight panel columns at a time (then four, two, one), so that
 /// it is loaded and stored once per eight.
+#[inline(always)]
 fn subtract_panel_outer_product(data: &mut [f64], n: usize, a: usize, b: usize) {
     for j in b..n {
         let (head, tail) = data.split_at_mut(j * n);
@@ -175,21 +202,6 @@ pub(crate) fn solve_upper_transposed(l: &DMatrix<f64>, b: &mut [f64]) {
         let s = dot(&col[i + 1..], &b[i + 1..]);
         b[i] = (b[i] - s) / col[i];
     }
-}
-
-/// The inverse of the lower-triangular top-left `n x n` block of `l`.
-pub(crate) fn lower_inverse(l: &DMatrix<f64>, n: usize) -> DMatrix<f64> {
-    let mut inv = DMatrix::<f64>::identity(n, n);
-    for c in 0..n {
-        for i in c..n {
-            let mut s = inv[(i, c)];
-            for k in c..i {
-                s -= l[(i, k)] * inv[(k, c)];
-            }
-            inv[(i, c)] = s / l[(i, i)];
-        }
-    }
-    inv
 }
 
 /// `sum a_i b_i` over the common length, with four partial sums (the
@@ -265,8 +277,6 @@ mod tests {
         assert!((&l * l.transpose() - hff).norm() < 1e-9);
         let mut x = e.rows(0, f).clone_owned();
         solve_upper_transposed(&m, x.as_mut_slice());
-        let inv = lower_inverse(&m, f);
-        assert!((inv * &l - DMatrix::identity(f, f)).norm() < 1e-12);
         // With the separator at zero, x_f = H_ff^-1 eta_f.
         let expected = hff.clone_owned().try_inverse().expect("spd") * eta.rows(0, f);
         assert!((x - expected).norm() < 1e-9);
@@ -291,6 +301,22 @@ mod tests {
         assert!((&l * l.transpose() - &hff).norm() < 1e-9 * scale);
         let reduced = eta.rows(f, s) - hfs.transpose() * &inverse * eta.rows(0, f);
         assert!((e.rows(f, s) - reduced).norm() < 1e-9 * scale);
+    }
+
+    #[test]
+    fn the_dispatched_elimination_equals_the_portable_one_bit_for_bit() {
+        let n = 75;
+        let f = PANEL_WIDTH + 11;
+        let h = spd(n);
+        let eta = DVector::from_fn(n, |i, _| (i % 5) as f64 - 2.0);
+        let (mut m, mut e) = (h.clone(), eta.clone());
+        let (mut m_portable, mut e_portable) = (h, eta);
+        assert_eq!(
+            partial_cholesky(&mut m, &mut e, f),
+            partial_cholesky_inlined(&mut m_portable, &mut e_portable, f)
+        );
+        assert_eq!(m, m_portable);
+        assert_eq!(e, e_portable);
     }
 
     #[test]

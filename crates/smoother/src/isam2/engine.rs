@@ -1,7 +1,7 @@
 //! The iSAM2 estimator: variables, factors, linearisation point, `delta`
 //! and the Bayes tree, and the update that keeps them consistent.
 
-use super::linear_factor::{HessianFactor, linearize, linearize_into};
+use super::linear_factor::{LinearFactor, linearize, linearize_into};
 use super::tree::{BayesTree, NONE, TopProblem};
 use super::{Isam2Error, Isam2Params, UpdateResult};
 use crate::error::{FactorRef, SmootherError};
@@ -15,7 +15,7 @@ use diptych_datasets::{Value, VarId};
 pub(super) struct FactorEntry {
     pub factor: Box<dyn GraphFactor>,
     pub vars: Vec<usize>,
-    pub linear: Option<HessianFactor>,
+    pub linear: Option<LinearFactor>,
 }
 
 /// Incremental smoothing and mapping on a Bayes tree (see the module docs).
@@ -55,7 +55,7 @@ struct Plan {
     /// (`None` if none is).
     theta: Option<Values>,
     new_vars_of_factors: Vec<Vec<usize>>,
-    new_linear: Vec<Option<HessianFactor>>,
+    new_linear: Vec<Option<LinearFactor>>,
     /// The factors relinearised: index, first entry of its numbers (see
     /// [`linearize_into`]) in the numbers buffer, and cost.
     relinearized_factors: Vec<(usize, usize, f64)>,
@@ -420,6 +420,7 @@ impl Isam2 {
                 &slots,
                 &vars,
                 &free,
+                self.params.factorization,
                 FactorRef { index, line: None },
                 &mut scratch,
             )?);
@@ -453,6 +454,7 @@ impl Isam2 {
                             theta,
                             &entry.vars,
                             &free,
+                            self.params.factorization,
                             FactorRef {
                                 index: f,
                                 line: None,
@@ -588,7 +590,7 @@ impl Isam2 {
             in_top[v] = true;
         }
         // Each factor once: from the first of its (free) variables.
-        let mut factors: Vec<&HessianFactor> = Vec::new();
+        let mut factors: Vec<&LinearFactor> = Vec::new();
         for &v in &top_vars {
             for &f in &self.var_factors[v] {
                 if let Some(linear) = self.factors[f].as_ref().and_then(|e| e.linear.as_ref())
@@ -604,9 +606,13 @@ impl Isam2 {
             factors,
             orphans,
         };
-        let eliminated = self
-            .tree
-            .eliminate_top(&top, &self.dims, last, self.generation);
+        let eliminated = self.tree.eliminate_top(
+            &top,
+            &self.dims,
+            last,
+            self.params.factorization,
+            self.generation,
+        );
         UpdateResult {
             variables_reeliminated: top.vars.len(),
             cliques_reeliminated: eliminated.cliques,

@@ -1,88 +1,131 @@
-//! Linearised factors in information form.
+//! Linearised factors, in information form (for Cholesky cliques) or in
+//! whitened Jacobian form (for QR cliques).
 
+use super::Factorization;
 use super::dense::dot;
 use crate::error::{FactorRef, SmootherError};
 use crate::factor::{EvalError, GraphFactor};
 use crate::values::Values;
 use nalgebra::{DMatrix, DVector};
 
-/// The quadratic `0.5 dx^T H dx - eta^T dx` (up to a constant) over the
-/// tangent spaces of `vars`, stacked in `vars` order. For a whitened
-/// linearisation `r + J dx` with IRLS weight `w`: `H = w J^T J`,
-/// `eta = -w J^T r`.
+/// The linearisation of a factor over the tangent spaces of `vars`,
+/// stacked in `vars` order: for a whitened residual `r + J dx` with IRLS
+/// weight `w`, the quadratic `0.5 dx^T H dx - eta^T dx` (up to a constant)
+/// with `H = w J^T J`, `eta = -w J^T r`, which is `0.5 |A dx - b|^2` with
+/// `A = sqrt(w) J`, `b = -sqrt(w) r` (up to a constant).
 #[derive(Clone, Debug, PartialEq)]
-pub(crate) struct HessianFactor {
+pub(crate) struct LinearFactor {
     /// Variable indices (slots of the estimator's values).
     pub vars: Vec<usize>,
-    /// First row of each variable's block.
+    /// First column of each variable's block.
     pub offsets: Vec<usize>,
-    /// Information matrix (symmetric, full).
-    pub info: DMatrix<f64>,
-    /// Information vector.
-    pub eta: DVector<f64>,
-    /// The factor's cost at the linearisation point (0 for a marginal).
+    /// Total tangent dimension of `vars`.
+    pub dim: usize,
+    /// The numbers, in the form the clique factorisation reads.
+    pub form: LinearForm,
+    /// The factor's cost at the linearisation point.
     pub cost: f64,
 }
 
-impl HessianFactor {
+/// The numbers of a [`LinearFactor`].
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum LinearForm {
+    /// Information matrix `H` (symmetric, full, `dim x dim`) and vector `eta`.
+    Information {
+        info: DMatrix<f64>,
+        eta: DVector<f64>,
+    },
+    /// Whitened Jacobian rows `A` (`residual rows x dim`) and right-hand
+    /// side `b`.
+    Jacobian { a: DMatrix<f64>, b: DVector<f64> },
+}
+
+impl LinearFactor {
     /// Replaces the numbers by those [`linearize_into`] wrote at the start
-    /// of `numbers` for the same factor and free keys, and the cost.
+    /// of `numbers` for the same factor, free keys and form, and the cost.
     pub fn assign(&mut self, numbers: &[f64], cost: f64) {
-        let n = self.info.nrows();
-        self.info.as_mut_slice().copy_from_slice(&numbers[..n * n]);
-        self.eta
+        let (matrix, vector) = match &mut self.form {
+            LinearForm::Information { info, eta } => (info, eta),
+            LinearForm::Jacobian { a, b } => (a, b),
+        };
+        let len = matrix.len();
+        matrix.as_mut_slice().copy_from_slice(&numbers[..len]);
+        let rows = vector.len();
+        vector
             .as_mut_slice()
-            .copy_from_slice(&numbers[n * n..n * (n + 1)]);
+            .copy_from_slice(&numbers[len..len + rows]);
         self.cost = cost;
     }
 
-    /// The block rows of `vars[k]`.
+    /// The block columns of `vars[k]`.
     pub fn block(&self, k: usize) -> (usize, usize) {
-        let end = self
-            .offsets
-            .get(k + 1)
-            .copied()
-            .unwrap_or(self.info.nrows());
+        let end = self.offsets.get(k + 1).copied().unwrap_or(self.dim);
         (self.offsets[k], end - self.offsets[k])
     }
 
     /// The quadratic model of the factor's cost at the tangent step
     /// `delta` of its variables (`offsets[v]` is the first entry of
-    /// variable `v` in `delta`): `cost - eta^T dx + 0.5 dx^T H dx`. `dx`
-    /// is scratch space.
+    /// variable `v` in `delta`): `cost - eta^T dx + 0.5 dx^T H dx`, which
+    /// is `cost - 0.5 |b|^2 + 0.5 |A dx - b|^2`. `dx` is scratch space.
     pub fn model_cost(&self, delta: &[f64], offsets: &[usize], dx: &mut Vec<f64>) -> f64 {
         dx.clear();
         for &v in &self.vars {
             dx.extend_from_slice(&delta[offsets[v]..offsets[v + 1]]);
         }
         let n = dx.len();
-        let info = self.info.as_slice();
-        // dx^T H dx from the lower triangle (half the reads).
-        let quadratic: f64 = (0..n)
-            .map(|j| {
-                let below = dot(&info[j * n + j + 1..(j + 1) * n], &dx[j + 1..]);
-                dx[j] * (info[j * n + j] * dx[j] + 2.0 * below)
-            })
-            .sum();
-        self.cost - dot(self.eta.as_slice(), dx) + 0.5 * quadratic
+        match &self.form {
+            LinearForm::Information { info, eta } => {
+                let info = info.as_slice();
+                // dx^T H dx from the lower triangle (half the reads).
+                let quadratic: f64 = (0..n)
+                    .map(|j| {
+                        let below = dot(&info[j * n + j + 1..(j + 1) * n], &dx[j + 1..]);
+                        dx[j] * (info[j * n + j] * dx[j] + 2.0 * below)
+                    })
+                    .sum();
+                self.cost - dot(eta.as_slice(), dx) + 0.5 * quadratic
+            }
+            LinearForm::Jacobian { a, b } => {
+                let rows = a.nrows();
+                let data = a.as_slice();
+                let mut residual: Vec<f64> = b.iter().map(|v| -v).collect();
+                for (c, &x) in dx.iter().enumerate() {
+                    for (r, &a_rc) in residual.iter_mut().zip(&data[c * rows..(c + 1) * rows]) {
+                        *r += a_rc * x;
+                    }
+                }
+                self.cost + 0.5 * (dot(&residual, &residual) - dot(b.as_slice(), b.as_slice()))
+            }
+        }
     }
 }
 
 /// Linearises `factor` at `point`, where its keys are at `slots`, keeping
-/// the blocks of the keys whose `free` flag is set; `vars` are the
-/// estimator's indices of the keys. `None` when no key is free. `scratch`
-/// is working space.
+/// the blocks of the keys whose `free` flag is set, in the form that
+/// `factorization` reads; `vars` are the estimator's indices of the keys.
+/// `None` when no key is free. `scratch` is working space.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn linearize(
     factor: &dyn GraphFactor,
     point: &Values,
     slots: &[usize],
     vars: &[usize],
     free: &[bool],
+    factorization: Factorization,
     origin: FactorRef,
     scratch: &mut Vec<f64>,
-) -> Result<Option<HessianFactor>, SmootherError> {
+) -> Result<Option<LinearFactor>, SmootherError> {
     let mut numbers = Vec::new();
-    let Some(cost) = linearize_into(factor, point, slots, free, origin, scratch, &mut numbers)?
+    let Some(cost) = linearize_into(
+        factor,
+        point,
+        slots,
+        free,
+        factorization,
+        origin,
+        scratch,
+        &mut numbers,
+    )?
     else {
         return Ok(None);
     };
@@ -99,26 +142,44 @@ pub(crate) fn linearize(
         kept_vars.push(v);
         kept += dim;
     }
-    let eta = DVector::from_column_slice(&numbers[kept * kept..]);
-    numbers.truncate(kept * kept);
-    Ok(Some(HessianFactor {
+    let rows = match factorization {
+        Factorization::Cholesky => kept,
+        Factorization::Qr => factor.residual_dim(),
+    };
+    let vector = DVector::from_column_slice(&numbers[rows * kept..]);
+    numbers.truncate(rows * kept);
+    let matrix = DMatrix::from_vec(rows, kept, numbers);
+    let form = match factorization {
+        Factorization::Cholesky => LinearForm::Information {
+            info: matrix,
+            eta: vector,
+        },
+        Factorization::Qr => LinearForm::Jacobian {
+            a: matrix,
+            b: vector,
+        },
+    };
+    Ok(Some(LinearFactor {
         vars: kept_vars,
         offsets,
-        info: DMatrix::from_vec(kept, kept, numbers),
-        eta,
+        dim: kept,
+        form,
         cost,
     }))
 }
 
 /// The numbers of [`linearize`]: appends to `out` the information matrix
-/// over the free keys (column-major) and then the information vector, and
-/// returns the factor's cost at `point` (`None`, appending nothing, when no
-/// key is free).
+/// over the free keys (column-major) and then the information vector
+/// (Cholesky), or the whitened Jacobian columns of the free keys and then
+/// the right-hand side (QR), and returns the factor's cost at `point`
+/// (`None`, appending nothing, when no key is free).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn linearize_into(
     factor: &dyn GraphFactor,
     point: &Values,
     slots: &[usize],
     free: &[bool],
+    factorization: Factorization,
     origin: FactorRef,
     scratch: &mut Vec<f64>,
     out: &mut Vec<f64>,
@@ -161,19 +222,28 @@ pub(crate) fn linearize_into(
         }
         col += dim;
     }
-    let column = |c: usize| &jacobian[c * rows..(c + 1) * rows];
     let start = out.len();
-    out.resize(start + kept * (kept + 1), 0.0);
-    let (info, eta) = out[start..].split_at_mut(kept * kept);
-    for b in 0..kept {
-        for a in b..kept {
-            let h = weight * dot(column(a), column(b));
-            info[b * kept + a] = h;
-            info[a * kept + b] = h;
+    match factorization {
+        Factorization::Cholesky => {
+            let column = |c: usize| &jacobian[c * rows..(c + 1) * rows];
+            out.resize(start + kept * (kept + 1), 0.0);
+            let (info, eta) = out[start..].split_at_mut(kept * kept);
+            for b in 0..kept {
+                for a in b..kept {
+                    let h = weight * dot(column(a), column(b));
+                    info[b * kept + a] = h;
+                    info[a * kept + b] = h;
+                }
+            }
+            for (a, e) in eta.iter_mut().enumerate() {
+                *e = -weight * dot(column(a), residual);
+            }
         }
-    }
-    for (a, e) in eta.iter_mut().enumerate() {
-        *e = -weight * dot(column(a), residual);
+        Factorization::Qr => {
+            let root = weight.sqrt();
+            out.extend(jacobian[..kept * rows].iter().map(|v| root * v));
+            out.extend(residual.iter().map(|v| -root * v));
+        }
     }
     Ok(Some(factor.cost_from_whitened(residual)))
 }
@@ -209,20 +279,18 @@ mod tests {
         }
     }
 
+    /// `(H, eta)` of a factor in information form, or `(A^T A, A^T b)`
+    /// of one in Jacobian form.
+    fn information(linear: &LinearFactor) -> (DMatrix<f64>, DVector<f64>) {
+        match &linear.form {
+            LinearForm::Information { info, eta } => (info.clone(), eta.clone()),
+            LinearForm::Jacobian { a, b } => (a.tr_mul(a), a.tr_mul(b)),
+        }
+    }
+
     #[test]
     fn the_model_cost_is_the_squared_linearised_residual() {
         let (factor, values) = between();
-        let linear = linearize(
-            factor.as_ref(),
-            &values,
-            &[0, 1],
-            &[4, 7],
-            &[true, true],
-            origin(),
-            &mut Vec::new(),
-        )
-        .expect("linearised")
-        .expect("free");
         let mut residual = vec![0.0; 3];
         let mut jacobian = vec![0.0; 18];
         factor
@@ -237,52 +305,103 @@ mod tests {
         let offsets: Vec<usize> = (0..=8).map(|v| 3 * v).collect();
         let dx = DVector::from_column_slice(&steps);
         let expected = 0.5 * (&r + &j * &dx).norm_squared();
-        let model = linear.model_cost(&delta, &offsets, &mut Vec::new());
-        assert!((model - expected).abs() < 1e-12 * expected.max(1.0));
-        assert!((linear.info.clone() - j.tr_mul(&j)).norm() < 1e-10);
-        assert!((linear.eta.clone() + j.tr_mul(&r)).norm() < 1e-10);
+        for factorization in [Factorization::Cholesky, Factorization::Qr] {
+            let linear = linearize(
+                factor.as_ref(),
+                &values,
+                &[0, 1],
+                &[4, 7],
+                &[true, true],
+                factorization,
+                origin(),
+                &mut Vec::new(),
+            )
+            .expect("linearised")
+            .expect("free");
+            let model = linear.model_cost(&delta, &offsets, &mut Vec::new());
+            assert!((model - expected).abs() < 1e-12 * expected.max(1.0));
+            let (info, eta) = information(&linear);
+            assert!((info - j.tr_mul(&j)).norm() < 1e-10);
+            assert!((eta + j.tr_mul(&r)).norm() < 1e-10);
+        }
     }
 
     #[test]
-    fn a_fixed_key_keeps_only_the_free_block() {
+    fn the_jacobian_form_keeps_the_whitened_rows() {
         let (factor, values) = between();
-        let full = linearize(
-            factor.as_ref(),
-            &values,
-            &[0, 1],
-            &[4, 7],
-            &[true, true],
-            origin(),
-            &mut Vec::new(),
-        )
-        .expect("linearised")
-        .expect("free");
-        let partial = linearize(
+        let mut residual = vec![0.0; 3];
+        let mut jacobian = vec![0.0; 18];
+        factor
+            .linearize(&values, &[0, 1], &mut residual, &mut jacobian)
+            .expect("typed");
+        let linear = linearize(
             factor.as_ref(),
             &values,
             &[0, 1],
             &[4, 7],
             &[false, true],
+            Factorization::Qr,
             origin(),
             &mut Vec::new(),
         )
         .expect("linearised")
         .expect("free");
-        assert_eq!(partial.vars, vec![7]);
-        assert_eq!(partial.offsets, vec![0]);
-        assert!((partial.info.clone() - full.info.view((3, 3), (3, 3))).norm() < 1e-12);
-        assert!((partial.eta.clone() - full.eta.rows(3, 3)).norm() < 1e-12);
-        let none = linearize(
-            factor.as_ref(),
-            &values,
-            &[0, 1],
-            &[4, 7],
-            &[false, false],
-            origin(),
-            &mut Vec::new(),
-        )
-        .expect("linearised");
-        assert!(none.is_none());
+        let LinearForm::Jacobian { a, b } = &linear.form else {
+            panic!("QR linearises in Jacobian form");
+        };
+        assert_eq!((a.nrows(), a.ncols(), linear.dim), (3, 3, 3));
+        assert_eq!(a.as_slice(), &jacobian[9..]);
+        let negated: Vec<f64> = residual.iter().map(|v| -v).collect();
+        assert_eq!(b.as_slice(), negated.as_slice());
+    }
+
+    #[test]
+    fn a_fixed_key_keeps_only_the_free_block() {
+        let (factor, values) = between();
+        for factorization in [Factorization::Cholesky, Factorization::Qr] {
+            let full = linearize(
+                factor.as_ref(),
+                &values,
+                &[0, 1],
+                &[4, 7],
+                &[true, true],
+                factorization,
+                origin(),
+                &mut Vec::new(),
+            )
+            .expect("linearised")
+            .expect("free");
+            let partial = linearize(
+                factor.as_ref(),
+                &values,
+                &[0, 1],
+                &[4, 7],
+                &[false, true],
+                factorization,
+                origin(),
+                &mut Vec::new(),
+            )
+            .expect("linearised")
+            .expect("free");
+            assert_eq!(partial.vars, vec![7]);
+            assert_eq!(partial.offsets, vec![0]);
+            let (partial_info, partial_eta) = information(&partial);
+            let (full_info, full_eta) = information(&full);
+            assert!((partial_info - full_info.view((3, 3), (3, 3))).norm() < 1e-12);
+            assert!((partial_eta - full_eta.rows(3, 3)).norm() < 1e-12);
+            let none = linearize(
+                factor.as_ref(),
+                &values,
+                &[0, 1],
+                &[4, 7],
+                &[false, false],
+                factorization,
+                origin(),
+                &mut Vec::new(),
+            )
+            .expect("linearised");
+            assert!(none.is_none());
+        }
     }
 
     #[test]
@@ -290,43 +409,48 @@ mod tests {
         let (factor, values) = between();
         let mut moved = values.clone();
         moved.insert(VarId::Pose(1), Value::Pose2(Se2::new(1.1, 0.3, 0.2)));
-        let mut linear = linearize(
-            factor.as_ref(),
-            &values,
-            &[0, 1],
-            &[4, 7],
-            &[true, true],
-            origin(),
-            &mut Vec::new(),
-        )
-        .expect("linearised")
-        .expect("free");
-        let afresh = linearize(
-            factor.as_ref(),
-            &moved,
-            &[0, 1],
-            &[4, 7],
-            &[true, true],
-            origin(),
-            &mut Vec::new(),
-        )
-        .expect("linearised")
-        .expect("free");
-        assert_ne!(linear, afresh);
-        let mut numbers = vec![7.0];
-        let cost = linearize_into(
-            factor.as_ref(),
-            &moved,
-            &[0, 1],
-            &[true, true],
-            origin(),
-            &mut Vec::new(),
-            &mut numbers,
-        )
-        .expect("linearised")
-        .expect("free");
-        assert_eq!(numbers.len(), 1 + 6 * 7, "appended after what was there");
-        linear.assign(&numbers[1..], cost);
-        assert_eq!(linear, afresh);
+        for (factorization, len) in [(Factorization::Cholesky, 6 * 7), (Factorization::Qr, 3 * 7)] {
+            let mut linear = linearize(
+                factor.as_ref(),
+                &values,
+                &[0, 1],
+                &[4, 7],
+                &[true, true],
+                factorization,
+                origin(),
+                &mut Vec::new(),
+            )
+            .expect("linearised")
+            .expect("free");
+            let afresh = linearize(
+                factor.as_ref(),
+                &moved,
+                &[0, 1],
+                &[4, 7],
+                &[true, true],
+                factorization,
+                origin(),
+                &mut Vec::new(),
+            )
+            .expect("linearised")
+            .expect("free");
+            assert_ne!(linear, afresh);
+            let mut numbers = vec![7.0];
+            let cost = linearize_into(
+                factor.as_ref(),
+                &moved,
+                &[0, 1],
+                &[true, true],
+                factorization,
+                origin(),
+                &mut Vec::new(),
+                &mut numbers,
+            )
+            .expect("linearised")
+            .expect("free");
+            assert_eq!(numbers.len(), 1 + len, "appended after what was there");
+            linear.assign(&numbers[1..], cost);
+            assert_eq!(linear, afresh);
+        }
     }
 }

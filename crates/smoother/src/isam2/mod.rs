@@ -3,7 +3,8 @@
 //!
 //! [`Isam2`] keeps a linearisation point `theta` for every variable, the
 //! linearisation of every factor at it (in information form `H = J^T W J`,
-//! `eta = -J^T W r`), and a Bayes tree of cliques whose dense conditionals
+//! `eta = -J^T W r`, or in whitened Jacobian form `W^(1/2) J`, `-W^(1/2) r`
+//! with [`Factorization::Qr`]), and a Bayes tree of cliques whose dense conditionals
 //! `R x_F + S x_S = d` are the square-root information of the linearised
 //! graph eliminated in a fill-reducing order. The current estimate is
 //! `theta (+) delta` (right retraction, see [`crate::values`]).
@@ -34,14 +35,19 @@
 //!
 //! Robustness: a direction that nothing constrains (a pose first
 //! constrained by a later factor, a gauge freedom) gives a zero pivot in
-//! its clique's Cholesky factorisation. A unit information (standard
+//! its clique's Cholesky factorisation (a zero diagonal of `R` with
+//! [`Factorization::Qr`]). A unit information (standard
 //! deviation 1 in the variable's tangent units, about the linearisation
 //! point, so the variable stays where it was initialised) is added to that
 //! pivot and the variable is named in [`UpdateResult::regularized`]. The
 //! same happens to a pivot that cancellation left below 1e-10 of its
 //! diagonal (very lopsided information matrices): adding information,
 //! never removing it, keeps the rest of the factorisation positive
-//! definite. The
+//! definite. QR applies the same test to the squared diagonal of `R`
+//! (which is the Cholesky pivot) against the squared norm of the column's
+//! stacked Jacobian rows (the original diagonal), and adds the same
+//! information as an extra unit row, so both factorisations regularise
+//! the same directions by the same amount. The
 //! regularisation lasts only until the clique is re-eliminated, which
 //! happens as soon as a factor reaches the variable.
 //!
@@ -102,13 +108,46 @@ impl RelinearizeThreshold {
     }
 }
 
-/// How each clique is factorised.
+/// How each clique is factorised (GTSAM's `ISAM2Params::Factorization`).
+/// Both give the same conditional `R x_F + S x_S = d` (with a positive
+/// diagonal of `R`) up to rounding, hence the same estimate; they differ in
+/// cost and in accuracy on ill-conditioned cliques.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Factorization {
-    /// Dense partial Cholesky of the clique's information matrix
-    /// (GTSAM's default).
+    /// Dense partial Cholesky of the clique's information matrix `A^T A`
+    /// (GTSAM's default). Factors are kept linearised in information form
+    /// (`dim x dim` each) and each child passes the Schur complement on
+    /// its separator. Costs about `n^2 (f - f^3 / (3 n^2))` flops for a
+    /// clique of `n` scalar variables of which `f` frontal, whatever the
+    /// number of measurement rows; the fastest choice. Forming `A^T A`
+    /// squares the condition number, so relative accuracy is lost in
+    /// cliques whose information spans more than about 8 orders of
+    /// magnitude.
     #[default]
     Cholesky,
+    /// Householder QR of the clique's stacked whitened Jacobian rows: the
+    /// factors' own rows (`A = sqrt(w) J`, `b = -sqrt(w) r`, kept in
+    /// Jacobian form) and the square-root marginals `[R_m | d_m]` its
+    /// children pass (GTSAM's `EliminateQR`). The first `f` rows of the
+    /// triangular factor are the conditional, the next ones the
+    /// square-root marginal on the separator. Costs about
+    /// `2 n^2 (m - n / 3)` flops for `m` stacked rows (`m >= n`), several
+    /// times the Cholesky cost, and more memory per factor when it has
+    /// more rows than columns. Pick it when the information is
+    /// ill-conditioned (very lopsided noise models, nearly parallel
+    /// constraints) and accuracy matters more than time: it works on `A`,
+    /// whose condition number is the square root of that of `A^T A`.
+    Qr,
+}
+
+impl Factorization {
+    /// The lower-case name (`cholesky`, `qr`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cholesky => "cholesky",
+            Self::Qr => "qr",
+        }
+    }
 }
 
 /// Parameters of [`Isam2`]; the defaults are GTSAM's `ISAM2Params`, plus

@@ -48,7 +48,10 @@ pub(crate) fn constrained_min_degree(n: usize, cliques: &[&[usize]], last: &[boo
             merged.clear();
             merge_without(&adjacency[a], &neighbours, v, a, &mut merged);
             std::mem::swap(&mut adjacency[a], &mut merged);
-            heap.push(Reverse(key(a, adjacency[a].len())));
+            // An unchanged degree keeps the entry already in the heap valid.
+            if adjacency[a].len() != merged.len() {
+                heap.push(Reverse(key(a, adjacency[a].len())));
+            }
         }
     }
     order

@@ -6,14 +6,26 @@
 //! `p(x_F | x_S)` as `R x_F + S x_S = d` with `R` upper triangular, stored
 //! as the first `|F|` columns of the Cholesky-eliminated clique matrix:
 //! `L_FF = R^T` above `L_SF = S^T`. Each non-root clique also keeps the
-//! marginal information it passed to its parent (the Schur complement on
-//! `S`), which is reused when its parent is re-eliminated and the clique is
-//! an orphan. A clique matrix is assembled and eliminated in one workspace
-//! reused from clique to clique (so that it stays in cache), and only the
-//! conditional and the marginal are copied out.
+//! marginal it passed to its parent, which is reused when its parent is
+//! re-eliminated and the clique is an orphan: with
+//! [`Factorization::Cholesky`] the marginal information (the Schur
+//! complement on `S`), with [`Factorization::Qr`] its square root
+//! `R_m x_S = d_m` (the rows of the triangular factor below the
+//! conditional). A Cholesky clique matrix is assembled and eliminated in
+//! one workspace reused from clique to clique (so that it stays in cache),
+//! and only the conditional and the marginal are copied out. A QR clique
+//! stacks the whitened Jacobian rows of its factors and the square-root
+//! marginals of its children and triangularises them with Householder QR;
+//! its conditional is stored in the same transposed form, so that
+//! back-substitution and covariance recovery do not depend on the
+//! factorisation.
 
-use super::dense::{dot, partial_cholesky, solve_upper_transposed};
-use super::linear_factor::HessianFactor;
+use super::Factorization;
+use super::dense::{
+    REGULARIZING_INFORMATION, RELATIVE_PIVOT_TOLERANCE, dot, partial_cholesky,
+    solve_upper_transposed,
+};
+use super::linear_factor::{LinearFactor, LinearForm};
 use super::ordering::constrained_min_degree;
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
@@ -33,12 +45,15 @@ pub(crate) struct Clique {
     /// `[L_FF; L_SF]`: `(|F| + |S|) x |F|`, `L_FF` lower triangular (its
     /// strict upper triangle is never read and holds no meaningful numbers).
     pub conditional: DMatrix<f64>,
-    /// The marginal information on the separator passed to the parent,
-    /// `|S| x |S|` (empty for a root); only its lower triangle is
-    /// meaningful (the strict upper one holds stale numbers, never read).
+    /// The marginal on the separator passed to the parent, `|S| x |S|`
+    /// (empty for a root). Cholesky: the marginal information, of which
+    /// only the lower triangle is meaningful (the strict upper one holds
+    /// stale numbers, never read). QR: the upper-triangular square root
+    /// `R_m` of the marginal information (zero below the diagonal).
     pub marginal: DMatrix<f64>,
     /// The eliminated right-hand side: `d` of the conditional in the first
-    /// `|F|` entries, the marginal information vector after them.
+    /// `|F|` entries; after them the marginal information vector
+    /// (Cholesky) or the right-hand side `d_m` of `R_m x_S = d_m` (QR).
     pub rhs: DVector<f64>,
     /// Parent clique.
     pub parent: Option<usize>,
@@ -81,7 +96,7 @@ pub(crate) struct TopProblem<'a> {
     /// Variables to eliminate.
     pub vars: Vec<usize>,
     /// Linearised factors whose variables are all in `vars`.
-    pub factors: Vec<&'a HessianFactor>,
+    pub factors: Vec<&'a LinearFactor>,
     /// Orphaned subtrees, whose separators are in `vars`.
     pub orphans: Vec<usize>,
 }
@@ -91,6 +106,17 @@ pub(crate) struct TopProblem<'a> {
 enum Item {
     Factor(usize),
     Orphan(usize),
+}
+
+/// The symbolic elimination of the top: the information sources, those
+/// assigned to each local variable, the cliques and the clique of each
+/// local variable.
+#[derive(Clone, Copy)]
+struct Structure<'a> {
+    items: &'a [Item],
+    assigned: &'a [Vec<usize>],
+    symbolic: &'a [SymbolicClique],
+    clique_of: &'a [usize],
 }
 
 /// The clique structure computed before the numbers.
@@ -172,12 +198,15 @@ impl BayesTree {
 
     /// Eliminates `top` into new cliques (ordered by constrained minimum
     /// degree, `last[v]` marking the variables to eliminate last) and
-    /// re-attaches its orphans. `dims` gives each variable's tangent dimension.
+    /// re-attaches its orphans. `dims` gives each variable's tangent
+    /// dimension; the factors and the orphans' marginals are in the form
+    /// of `factorization`, which is also the one every clique is built with.
     pub fn eliminate_top(
         &mut self,
         top: &TopProblem<'_>,
         dims: &[usize],
         last: &[bool],
+        factorization: Factorization,
         generation: u64,
     ) -> Eliminated {
         let m = top.vars.len();
@@ -216,22 +245,29 @@ impl BayesTree {
         }
         let separators = symbolic_separators(&order, &position, &assigned, &item_vars);
         let (symbolic, clique_of) = build_cliques(&order, &separators);
-        self.numeric(
-            top, dims, &items, &assigned, &symbolic, &clique_of, generation,
-        )
+        let structure = Structure {
+            items: &items,
+            assigned: &assigned,
+            symbolic: &symbolic,
+            clique_of: &clique_of,
+        };
+        self.numeric(top, dims, &structure, factorization, generation)
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn numeric(
         &mut self,
         top: &TopProblem<'_>,
         dims: &[usize],
-        items: &[Item],
-        assigned: &[Vec<usize>],
-        symbolic: &[SymbolicClique],
-        clique_of: &[usize],
+        structure: &Structure<'_>,
+        factorization: Factorization,
         generation: u64,
     ) -> Eliminated {
+        let Structure {
+            items,
+            assigned,
+            symbolic,
+            clique_of,
+        } = *structure;
         let ids: Vec<usize> = symbolic.iter().map(|_| self.allocate()).collect();
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); symbolic.len()];
         for (s, sc) in symbolic.iter().enumerate() {
@@ -277,6 +313,7 @@ impl BayesTree {
                 separator,
                 &sources,
                 dims,
+                factorization,
                 &mut scratch,
                 &mut buffers,
                 &mut workspace,
@@ -503,9 +540,10 @@ impl Buffers {
         self.0.entry(buffer.capacity()).or_default().push(buffer);
     }
 
-    /// A buffer of `len` numbers (stale ones where it is reused), the
-    /// smallest spare one that holds them or a new one with a quarter more
-    /// room (a clique often grows a little when it is rebuilt).
+    /// An empty buffer with room for `len` numbers: the smallest spare one
+    /// that holds them or a new one with a quarter more room (a clique
+    /// often grows a little when it is rebuilt). It is filled by extending
+    /// it, so that no number is written twice.
     fn take(&mut self, len: usize) -> Vec<f64> {
         let spare = self
             .0
@@ -524,7 +562,7 @@ impl Buffers {
             }
             None => Vec::with_capacity(len + len / 4),
         };
-        buffer.resize(len, 0.0);
+        buffer.clear();
         buffer
     }
 
@@ -538,20 +576,23 @@ impl Buffers {
 #[derive(Clone, Copy)]
 enum Source<'a> {
     /// A linearised factor.
-    Factor(&'a HessianFactor),
-    /// The marginal information a child clique passes on its separator.
+    Factor(&'a LinearFactor),
+    /// The marginal a child clique passes on its separator.
     Marginal(&'a Clique),
 }
 
 /// Builds the clique of `frontals | separator` from its information
-/// sources; returns it with the regularised frontal variables. `scratch`
-/// is [`NONE`] for every variable on entry and on return; the clique matrix
-/// is eliminated in `workspace` and its parts are copied into `buffers`.
+/// sources with `factorization`; returns it with the regularised frontal
+/// variables. `scratch` is [`NONE`] for every variable on entry and on
+/// return; a Cholesky clique matrix is eliminated in `workspace`, and the
+/// conditional and the marginal are copied into `buffers`.
+#[allow(clippy::too_many_arguments)]
 fn eliminate_clique(
     frontals: Vec<usize>,
     separator: Vec<usize>,
     sources: &[Source<'_>],
     dims: &[usize],
+    factorization: Factorization,
     scratch: &mut [usize],
     buffers: &mut Buffers,
     workspace: &mut Vec<f64>,
@@ -562,6 +603,93 @@ fn eliminate_clique(
         n += dims[v];
     }
     let fd: usize = frontals.iter().map(|&v| dims[v]).sum();
+    let eliminated = match factorization {
+        Factorization::Cholesky => {
+            eliminate_information(n, fd, sources, dims, scratch, buffers, workspace)
+        }
+        Factorization::Qr => eliminate_jacobian(n, fd, sources, dims, scratch, buffers),
+    };
+    for &v in frontals.iter().chain(&separator) {
+        scratch[v] = NONE;
+    }
+    let mut regularized = Vec::new();
+    if !eliminated.regularized.is_empty() {
+        let mut start = 0;
+        for &v in &frontals {
+            let end = start + dims[v];
+            if eliminated
+                .regularized
+                .iter()
+                .any(|c| (start..end).contains(c))
+            {
+                regularized.push(v);
+            }
+            start = end;
+        }
+    }
+    let sd = n - fd;
+    let clique = Clique {
+        frontals,
+        separator,
+        frontal_dim: fd,
+        conditional: DMatrix::from_vec(n, fd, eliminated.conditional),
+        marginal: DMatrix::from_vec(sd, sd, eliminated.marginal),
+        rhs: eliminated.rhs,
+        parent: None,
+        children: Vec::new(),
+        generation: 0,
+    };
+    (clique, regularized)
+}
+
+/// The numbers of an eliminated clique of `n` scalar variables, `f` of
+/// them frontal.
+struct EliminatedClique {
+    /// `[R^T; S^T]`, column-major `n x f`.
+    conditional: Vec<f64>,
+    /// The marginal on the separator, column-major `(n - f) x (n - f)`.
+    marginal: Vec<f64>,
+    /// `d`, then the marginal's vector.
+    rhs: DVector<f64>,
+    /// Frontal columns whose pivot was regularised.
+    regularized: Vec<usize>,
+}
+
+/// The factor's information and vector; the factors of a Cholesky tree are
+/// linearised in information form.
+fn information_form(f: &LinearFactor) -> (&DMatrix<f64>, &DVector<f64>) {
+    match &f.form {
+        LinearForm::Information { info, eta } => (info, eta),
+        LinearForm::Jacobian { .. } => {
+            unreachable!("the factors of a Cholesky tree are in information form")
+        }
+    }
+}
+
+/// The factor's whitened Jacobian and right-hand side; the factors of a QR
+/// tree are linearised in Jacobian form.
+fn jacobian_form(f: &LinearFactor) -> (&DMatrix<f64>, &DVector<f64>) {
+    match &f.form {
+        LinearForm::Jacobian { a, b } => (a, b),
+        LinearForm::Information { .. } => {
+            unreachable!("the factors of a QR tree are in Jacobian form")
+        }
+    }
+}
+
+/// Cholesky elimination: scatters the sources' information into the lower
+/// triangle of the `n x n` clique matrix (in `workspace`), eliminates the
+/// first `fd` columns by partial Cholesky and copies out the conditional
+/// and the Schur complement. `position[v]` is the first row of variable `v`.
+fn eliminate_information(
+    n: usize,
+    fd: usize,
+    sources: &[Source<'_>],
+    dims: &[usize],
+    position: &[usize],
+    buffers: &mut Buffers,
+    workspace: &mut Vec<f64>,
+) -> EliminatedClique {
     let sd = n - fd;
     workspace.resize(n * n, 0.0);
     for j in 0..n {
@@ -573,17 +701,18 @@ fn eliminate_clique(
         data: matrix.as_mut_slice(),
         rhs: rhs.as_mut_slice(),
         n,
-        position: scratch,
+        position,
         blocks: Vec::new(),
     };
     for source in sources {
         match *source {
             Source::Factor(f) => {
+                let (info, eta) = information_form(f);
                 let blocks = f.vars.iter().enumerate().map(|(k, &v)| {
                     let (start, dim) = f.block(k);
                     (v, start, dim)
                 });
-                target.add_lower(blocks, f.info.as_slice(), f.info.nrows(), f.eta.as_slice());
+                target.add_lower(blocks, info.as_slice(), info.nrows(), eta.as_slice());
             }
             Source::Marginal(c) => {
                 let blocks = c.separator.iter().scan(0, |start, &v| {
@@ -600,43 +729,135 @@ fn eliminate_clique(
             }
         }
     }
-    for &v in frontals.iter().chain(&separator) {
-        scratch[v] = NONE;
+    let regularized = partial_cholesky(&mut matrix, &mut rhs, fd);
+    let marginal = if sd == 0 {
+        Vec::new()
+    } else {
+        // Whole columns: the strict upper triangle is stale (never read).
+        let eliminated = matrix.as_slice();
+        let mut marginal = buffers.take(sd * sd);
+        for j in 0..sd {
+            let column = (fd + j) * n;
+            marginal.extend_from_slice(&eliminated[column + fd..column + n]);
+        }
+        marginal
+    };
+    let conditional = if sd == 0 {
+        // A root: the whole eliminated matrix is the conditional, so it
+        // is kept and the workspace is replaced by spare storage (often
+        // the previous root's).
+        *workspace = buffers.take(n * n);
+        matrix.data.into()
+    } else {
+        let mut conditional = buffers.take(n * fd);
+        conditional.extend_from_slice(&matrix.as_slice()[..n * fd]);
+        *workspace = matrix.data.into();
+        conditional
+    };
+    EliminatedClique {
+        conditional,
+        marginal,
+        rhs,
+        regularized,
     }
-    let reg_columns = partial_cholesky(&mut matrix, &mut rhs, fd);
-    let eliminated = matrix.as_slice();
-    let mut conditional = buffers.take(n * fd);
-    conditional.copy_from_slice(&eliminated[..n * fd]);
-    let mut marginal = buffers.take(sd * sd);
-    for j in 0..sd {
-        let column = (fd + j) * n;
-        marginal[j * sd + j..(j + 1) * sd]
-            .copy_from_slice(&eliminated[column + fd + j..column + n]);
-    }
-    *workspace = matrix.data.into();
-    let mut regularized = Vec::new();
-    if !reg_columns.is_empty() {
-        let mut start = 0;
-        for &v in &frontals {
-            let end = start + dims[v];
-            if reg_columns.iter().any(|c| (start..end).contains(c)) {
-                regularized.push(v);
+}
+
+/// QR elimination: stacks the sources' rows `[A | b]` over the clique's
+/// `n` columns (factors' whitened Jacobians, children's square-root
+/// marginals `[R_m | d_m]`), triangularises them with Householder QR and
+/// reads the conditional from the first `fd` rows and the square-root
+/// marginal from the next `n - fd`. A frontal column whose squared
+/// diagonal (its Cholesky pivot) falls below [`RELATIVE_PIVOT_TOLERANCE`]
+/// of its squared stacked norm (the diagonal of `A^T A`) gets a row of
+/// `sqrt(REGULARIZING_INFORMATION)` on it (the information the Cholesky
+/// path adds to its pivot) and the triangle is re-triangularised with it.
+/// Rows are scaled by -1 where needed for a non-negative diagonal.
+fn eliminate_jacobian(
+    n: usize,
+    fd: usize,
+    sources: &[Source<'_>],
+    dims: &[usize],
+    position: &[usize],
+    buffers: &mut Buffers,
+) -> EliminatedClique {
+    let sd = n - fd;
+    let source_rows: usize = sources
+        .iter()
+        .map(|source| match *source {
+            Source::Factor(f) => jacobian_form(f).0.nrows(),
+            Source::Marginal(c) => c.marginal.nrows(),
+        })
+        .sum();
+    // At least `n` rows, so that the triangle has a row for every column.
+    let rows = source_rows.max(n);
+    let mut stacked = DMatrix::<f64>::zeros(rows, n + 1);
+    let mut row = 0;
+    for source in sources {
+        match *source {
+            Source::Factor(f) => {
+                let (a, b) = jacobian_form(f);
+                let height = a.nrows();
+                for (k, &v) in f.vars.iter().enumerate() {
+                    let (start, dim) = f.block(k);
+                    for c in 0..dim {
+                        stacked
+                            .view_mut((row, position[v] + c), (height, 1))
+                            .copy_from(&a.column(start + c));
+                    }
+                }
+                stacked.view_mut((row, n), (height, 1)).copy_from(b);
+                row += height;
             }
-            start = end;
+            Source::Marginal(c) => {
+                let height = c.marginal.nrows();
+                let mut start = 0;
+                for &v in &c.separator {
+                    for k in 0..dims[v] {
+                        stacked
+                            .view_mut((row, position[v] + k), (height, 1))
+                            .copy_from(&c.marginal.column(start + k));
+                    }
+                    start += dims[v];
+                }
+                stacked
+                    .view_mut((row, n), (height, 1))
+                    .copy_from(&c.rhs.rows(c.frontal_dim, height));
+                row += height;
+            }
         }
     }
-    let clique = Clique {
-        frontals,
-        separator,
-        frontal_dim: fd,
-        conditional: DMatrix::from_vec(n, fd, conditional),
-        marginal: DMatrix::from_vec(sd, sd, marginal),
-        rhs,
-        parent: None,
-        children: Vec::new(),
-        generation: 0,
-    };
-    (clique, regularized)
+    let reference: Vec<f64> = (0..fd).map(|k| stacked.column(k).norm_squared()).collect();
+    let mut triangle = stacked.qr().unpack_r();
+    let mut regularized = Vec::new();
+    for (k, &original) in reference.iter().enumerate() {
+        let pivot = triangle[(k, k)] * triangle[(k, k)];
+        if !(pivot > RELATIVE_PIVOT_TOLERANCE * original && original > 0.0) {
+            regularized.push(k);
+            let height = triangle.nrows();
+            let mut augmented = triangle.insert_row(height, 0.0);
+            augmented[(height, k)] = REGULARIZING_INFORMATION.sqrt();
+            triangle = augmented.qr().unpack_r();
+        }
+    }
+    for i in 0..n {
+        if triangle[(i, i)] < 0.0 {
+            triangle.row_mut(i).neg_mut();
+        }
+    }
+    let mut conditional = buffers.take(n * fd);
+    for j in 0..fd {
+        conditional.extend((0..n).map(|i| triangle[(j, i)]));
+    }
+    let mut marginal = buffers.take(sd * sd);
+    for j in 0..sd {
+        marginal.extend((0..sd).map(|i| triangle[(fd + i, fd + j)]));
+    }
+    EliminatedClique {
+        conditional,
+        marginal,
+        rhs: DVector::from_fn(n, |i, _| triangle[(i, n)]),
+        regularized,
+    }
 }
 
 /// A clique matrix being assembled (column-major, `n x n`, lower triangle)
@@ -703,5 +924,114 @@ impl Target<'_> {
 fn add_into(to: &mut [f64], from: &[f64]) {
     for (t, x) in to.iter_mut().zip(from) {
         *t += x;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A factor over `vars` (dimensions from `dims`) with Jacobian `a` and
+    /// right-hand side `b`, in the form `factorization` reads.
+    fn factor(
+        vars: &[usize],
+        dims: &[usize],
+        a: DMatrix<f64>,
+        b: DVector<f64>,
+        factorization: Factorization,
+    ) -> LinearFactor {
+        let offsets = vars
+            .iter()
+            .scan(0, |start, &v| {
+                let first = *start;
+                *start += dims[v];
+                Some(first)
+            })
+            .collect();
+        let form = match factorization {
+            Factorization::Cholesky => LinearForm::Information {
+                info: a.tr_mul(&a),
+                eta: a.tr_mul(&b),
+            },
+            Factorization::Qr => LinearForm::Jacobian { a: a.clone(), b },
+        };
+        LinearFactor {
+            vars: vars.to_vec(),
+            offsets,
+            dim: a.ncols(),
+            form,
+            cost: 0.0,
+        }
+    }
+
+    fn numbers(rows: usize, cols: usize, seed: usize) -> DMatrix<f64> {
+        DMatrix::from_fn(rows, cols, |i, j| {
+            (((i + 3) * (j + 5) * (seed + 7)) % 11) as f64 / 3.0 - 1.5
+                + if i == j { 2.0 } else { 0.0 }
+        })
+    }
+
+    /// Eliminates frontals `[0, 1]` over separator `[2]` (dimensions 3, 3,
+    /// 2) from two factors; variable 1's last component is constrained by
+    /// nothing.
+    fn eliminate(factorization: Factorization) -> (Clique, Vec<usize>) {
+        let dims = [3, 3, 2];
+        let mut first = numbers(5, 6, 1);
+        first.column_mut(5).fill(0.0);
+        let mut second = numbers(4, 5, 2);
+        second.column_mut(2).fill(0.0);
+        let factors = [
+            factor(
+                &[0, 1],
+                &dims,
+                first,
+                DVector::from_fn(5, |i, _| i as f64 - 2.0),
+                factorization,
+            ),
+            factor(
+                &[1, 2],
+                &dims,
+                second,
+                DVector::from_fn(4, |i, _| 1.0 - i as f64),
+                factorization,
+            ),
+        ];
+        let sources: Vec<Source<'_>> = factors.iter().map(Source::Factor).collect();
+        eliminate_clique(
+            vec![0, 1],
+            vec![2],
+            &sources,
+            &dims,
+            factorization,
+            &mut [NONE; 3],
+            &mut Buffers::default(),
+            &mut Vec::new(),
+        )
+    }
+
+    #[test]
+    fn qr_and_cholesky_cliques_have_the_same_conditional_and_marginal() {
+        let (cholesky, cholesky_regularized) = eliminate(Factorization::Cholesky);
+        let (qr, qr_regularized) = eliminate(Factorization::Qr);
+        assert_eq!(cholesky_regularized, vec![1]);
+        assert_eq!(qr_regularized, vec![1]);
+        let fd = 6;
+        let lower = |c: &Clique| {
+            DMatrix::from_fn(
+                8,
+                fd,
+                |i, j| if i >= j { c.conditional[(i, j)] } else { 0.0 },
+            )
+        };
+        assert!((lower(&cholesky) - lower(&qr)).norm() < 1e-10);
+        assert!((cholesky.rhs.rows(0, fd) - qr.rhs.rows(0, fd)).norm() < 1e-10);
+        let info = cholesky.marginal.lower_triangle()
+            + cholesky.marginal.lower_triangle().transpose()
+            - DMatrix::from_diagonal(&cholesky.marginal.diagonal());
+        let root = qr.marginal.clone();
+        assert_eq!(root[(1, 0)], 0.0, "upper triangular");
+        assert!((root.tr_mul(&root) - info).norm() < 1e-10);
+        let eta = root.tr_mul(&qr.rhs.rows(fd, 2));
+        assert!((eta - cholesky.rhs.rows(fd, 2)).norm() < 1e-10);
     }
 }
