@@ -160,6 +160,11 @@ pub struct IncrementalArgs {
     /// Check for relinearisation every this many updates.
     #[arg(long, default_value_t = 10)]
     pub relinearize_skip: usize,
+    /// Clique factorisation: `cholesky` (of the information matrix; the
+    /// fastest) or `qr` (Householder QR of the whitened Jacobian rows;
+    /// slower, more accurate on ill-conditioned graphs).
+    #[arg(long, default_value = "cholesky", value_parser = ["cholesky", "qr"])]
+    pub factorization: String,
     /// Full relinearisations (Gauss-Newton iterations of the whole tree)
     /// after the last step; their cost is reported as `relinearized_cost`.
     #[arg(long, default_value_t = 0)]

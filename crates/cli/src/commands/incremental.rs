@@ -11,8 +11,8 @@ use diptych_datasets::tum::{trajectory_from_graph, write_trajectory_file};
 use diptych_datasets::{OnlineEstimator, PoseGraph, Stream};
 use diptych_smoother::init::{InitStrategy, initialise};
 use diptych_smoother::isam2::{
-    Association, Isam2Estimator, Isam2EstimatorConfig, Isam2Params, RelinearizeThreshold,
-    ReplayOptions, ReplayStep, replay_graph_with,
+    Association, Factorization, Isam2Estimator, Isam2EstimatorConfig, Isam2Params,
+    RelinearizeThreshold, ReplayOptions, ReplayStep, replay_graph_with,
 };
 use diptych_smoother::{Problem, SolverOptions, optimize};
 use serde::Serialize;
@@ -22,6 +22,7 @@ use std::time::{Duration, Instant};
 #[derive(Serialize)]
 struct Report {
     dataset: String,
+    factorization: &'static str,
     steps: usize,
     final_cost: f64,
     batch_cost: Option<f64>,
@@ -44,9 +45,19 @@ fn params(args: &IncrementalArgs) -> Result<Isam2Params, CliError> {
     if args.relinearize_skip == 0 {
         return Err(CliError::msg("--relinearize-skip must be at least 1"));
     }
+    let factorization = match args.factorization.as_str() {
+        "cholesky" => Factorization::Cholesky,
+        "qr" => Factorization::Qr,
+        other => {
+            return Err(CliError::msg(format!(
+                "--factorization must be cholesky or qr, not {other}"
+            )));
+        }
+    };
     Ok(Isam2Params {
         relinearize_threshold: RelinearizeThreshold::Uniform(args.relinearize_threshold),
         relinearize_skip: args.relinearize_skip,
+        factorization,
         ..Isam2Params::default()
     })
 }
@@ -115,6 +126,7 @@ fn replay(args: &IncrementalArgs, name: &str, graph: &PoseGraph) -> Result<Repor
     }
     Ok(Report {
         dataset: name.to_string(),
+        factorization: params.factorization.name(),
         steps: report.steps,
         final_cost: report.final_cost,
         batch_cost: Some(batch_optimum(graph)?),
@@ -135,8 +147,9 @@ fn online(args: &IncrementalArgs, name: &str, stream: &Stream) -> Result<Report,
         .iter()
         .flat_map(|s| &s.observations)
         .all(|o| o.landmark.is_some());
+    let params = params(args)?;
     let config = Isam2EstimatorConfig {
-        params: params(args)?,
+        params,
         association: if all_known {
             Association::Known
         } else {
@@ -187,6 +200,7 @@ fn online(args: &IncrementalArgs, name: &str, stream: &Stream) -> Result<Report,
     let max_step_ms = 1e3 * times.iter().copied().fold(0.0, f64::max);
     Ok(Report {
         dataset: name.to_string(),
+        factorization: params.factorization.name(),
         steps: stream.steps.len(),
         final_cost,
         batch_cost: None,
@@ -211,7 +225,8 @@ pub fn run(args: &IncrementalArgs) -> Result<(), CliError> {
         return print_json(&report);
     }
     outln!(
-        "iSAM2 on {}: {} steps, final cost {:.9}{}, {:.3} s (mean step {:.3} ms, p99 {:.3} ms, max {:.3} ms), {} relinearised",
+        "iSAM2 ({}) on {}: {} steps, final cost {:.9}{}, {:.3} s (mean step {:.3} ms, p99 {:.3} ms, max {:.3} ms), {} relinearised",
+        report.factorization,
         report.dataset,
         report.steps,
         report.final_cost,
