@@ -1,5 +1,6 @@
 //! Typed errors of the smoother.
 
+use crate::values::Key;
 use diptych_datasets::VarId;
 
 /// Where a factor came from, for error messages: its index in the problem
@@ -29,7 +30,20 @@ fn names(vars: &[VarId]) -> String {
         .join(", ")
 }
 
+/// Formats a list of keys as `Pose(3), b0`.
+fn key_names(keys: &[Key]) -> String {
+    keys.iter()
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Why a problem could not be built or solved.
+///
+/// An error about built-in variables only names them by [`VarId`]; the
+/// variants whose names end in `Key`/`Keys` are the same errors when a user
+/// variable ([`Key::User`]) is involved. [`SmootherError::keys`] lists the
+/// variables of either form.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SmootherError {
     /// A factor refers to a variable that has no value.
@@ -108,4 +122,138 @@ pub enum SmootherError {
     /// The chosen initialisation does not apply to this graph.
     #[error("initialisation: {0}")]
     Initialisation(String),
+    /// [`SmootherError::MissingVariable`] for a user variable.
+    #[error("{factor} refers to {key}, which has no value")]
+    MissingKey {
+        /// The factor.
+        factor: FactorRef,
+        /// The missing variable.
+        key: Key,
+    },
+    /// [`SmootherError::TypeMismatch`] for a user variable (another type,
+    /// or another tangent dimension, than the factor expects).
+    #[error("{factor} expects a different type for {key}")]
+    KeyTypeMismatch {
+        /// The factor.
+        factor: FactorRef,
+        /// The variable.
+        key: Key,
+    },
+    /// [`SmootherError::RepeatedVariable`] for a user variable.
+    #[error("{factor} names {key} twice")]
+    RepeatedKey {
+        /// The factor.
+        factor: FactorRef,
+        /// The variable.
+        key: Key,
+    },
+    /// [`SmootherError::NonFiniteValue`] for a user variable.
+    #[error("the value of {key} is NaN or infinite")]
+    NonFiniteKey {
+        /// The variable.
+        key: Key,
+    },
+    /// [`SmootherError::Unconstrained`] when a user variable is among them.
+    #[error("no factor constrains {}", key_names(.keys))]
+    UnconstrainedKeys {
+        /// The free variables.
+        keys: Vec<Key>,
+    },
+    /// [`SmootherError::RankDeficient`] when a user variable is among them.
+    #[error("the linear system is rank deficient at {}", key_names(.keys))]
+    RankDeficientKeys {
+        /// The variables involved.
+        keys: Vec<Key>,
+    },
+    /// [`SmootherError::UnknownVariable`] for a user variable.
+    #[error("{0} is not a variable of the problem, or it is held fixed")]
+    UnknownKey(Key),
+}
+
+/// The built-in keys of `keys`, if every key is built-in.
+fn all_builtin(keys: &[Key]) -> Option<Vec<VarId>> {
+    keys.iter().map(|k| k.var()).collect()
+}
+
+impl SmootherError {
+    /// The variables the error names, built-in and user, in its order.
+    pub fn keys(&self) -> Vec<Key> {
+        match self {
+            Self::MissingVariable { var, .. }
+            | Self::TypeMismatch { var, .. }
+            | Self::RepeatedVariable { var, .. }
+            | Self::NonFiniteValue { var }
+            | Self::UnknownVariable(var) => vec![Key::Var(*var)],
+            Self::Unconstrained { vars }
+            | Self::GaugeFreedom { vars }
+            | Self::RankDeficient { vars } => vars.iter().map(|&v| Key::Var(v)).collect(),
+            Self::MissingKey { key, .. }
+            | Self::KeyTypeMismatch { key, .. }
+            | Self::RepeatedKey { key, .. }
+            | Self::NonFiniteKey { key }
+            | Self::UnknownKey(key) => vec![*key],
+            Self::UnconstrainedKeys { keys } | Self::RankDeficientKeys { keys } => keys.clone(),
+            Self::NonFiniteFactor { .. }
+            | Self::BadInformation { .. }
+            | Self::Empty
+            | Self::Linear(_)
+            | Self::Initialisation(_) => Vec::new(),
+        }
+    }
+
+    /// A factor's variable has no value.
+    pub(crate) fn missing(factor: FactorRef, key: Key) -> Self {
+        match key {
+            Key::Var(var) => Self::MissingVariable { factor, var },
+            Key::User(_) => Self::MissingKey { factor, key },
+        }
+    }
+
+    /// A factor's variable has another type.
+    pub(crate) fn type_mismatch(factor: FactorRef, key: Key) -> Self {
+        match key {
+            Key::Var(var) => Self::TypeMismatch { factor, var },
+            Key::User(_) => Self::KeyTypeMismatch { factor, key },
+        }
+    }
+
+    /// A factor names a variable twice.
+    pub(crate) fn repeated(factor: FactorRef, key: Key) -> Self {
+        match key {
+            Key::Var(var) => Self::RepeatedVariable { factor, var },
+            Key::User(_) => Self::RepeatedKey { factor, key },
+        }
+    }
+
+    /// A variable's value is not finite.
+    pub(crate) fn non_finite_value(key: Key) -> Self {
+        match key {
+            Key::Var(var) => Self::NonFiniteValue { var },
+            Key::User(_) => Self::NonFiniteKey { key },
+        }
+    }
+
+    /// A variable is not in the problem (or is fixed).
+    pub(crate) fn unknown(key: Key) -> Self {
+        match key {
+            Key::Var(var) => Self::UnknownVariable(var),
+            Key::User(_) => Self::UnknownKey(key),
+        }
+    }
+
+    /// Variables no factor constrains.
+    pub(crate) fn unconstrained(keys: Vec<Key>) -> Self {
+        match all_builtin(&keys) {
+            Some(vars) => Self::Unconstrained { vars },
+            None => Self::UnconstrainedKeys { keys },
+        }
+    }
+
+    /// The linear system is singular at these variables.
+    pub(crate) fn rank_deficient(keys: Vec<Key>) -> Self {
+        match all_builtin(&keys) {
+            Some(vars) => Self::RankDeficient { vars },
+            None => Self::RankDeficientKeys { keys },
+        }
+    }
 }

@@ -7,12 +7,19 @@
 //! a [`UnaryFactor`] or [`BinaryFactor`] with its noise gives a
 //! [`GraphFactor`], the object-safe form the graph and the solvers use.
 //!
+//! A factor's keys are [`VarId`]s by default (built-in variables only, the
+//! form iSAM2 and the pose-graph paths take), or [`Key`]s when a variable is
+//! a user type (see [`crate::values`]): `UnaryFactor::new(Key::user('b', 0),
+//! ..)` is a `GraphFactor<Key>`, added with
+//! [`crate::Problem::add_keyed_factor`]. Evaluation reads the typed values
+//! in place, for built-in and user types alike, without allocating.
+//!
 //! The cost of a factor is `0.5 * r^T Omega r = 0.5 * |R r|^2` with `R` the
 //! upper-triangular square-root information, or `loss(|R r|)` under a
 //! robust kernel.
 
 use crate::kernel::RobustKernel;
-use crate::values::{Values, Variable};
+use crate::values::{Key, Values, Variable};
 use diptych_datasets::VarId;
 use diptych_models::Gaussian;
 use nalgebra::{SMatrix, SVector};
@@ -50,6 +57,14 @@ pub trait BinaryResidual<const DA: usize, const DB: usize, const R: usize>:
     fn residual(&self, a: &Self::A, b: &Self::B) -> SVector<f64, R> {
         self.evaluate(a, b).0
     }
+    /// Whether the residual measures against something known in the world
+    /// frame (a range to a beacon at a known position, say), so that it
+    /// fixes the gauge of its part of the graph as a prior does (see
+    /// [`GraphFactor::is_absolute`]). Default: `false`, a relative
+    /// measurement.
+    fn fixes_gauge(&self) -> bool {
+        false
+    }
 }
 
 /// Why a factor could not be evaluated on the given values.
@@ -59,15 +74,16 @@ pub enum EvalError {
     WrongType(usize),
 }
 
-/// The object-safe factor the graph stores.
+/// The object-safe factor the graph stores, over keys of type `K`
+/// ([`VarId`] for built-in variables only, [`Key`] for any).
 ///
 /// Buffers are laid out as follows: the whitened residual has
 /// [`GraphFactor::residual_dim`] entries; the whitened Jacobian is
 /// column-major with `residual_dim` rows and one block of columns per key,
 /// in key order, each as wide as the key's tangent dimension.
-pub trait GraphFactor: Send + Sync + std::fmt::Debug {
+pub trait GraphFactor<K = VarId>: Send + Sync + std::fmt::Debug {
     /// The variables this factor depends on.
-    fn keys(&self) -> &[VarId];
+    fn keys(&self) -> &[K];
     /// Tangent dimension expected for each key, in key order.
     fn key_dims(&self) -> &[usize];
     /// Number of residual components.
@@ -90,8 +106,10 @@ pub trait GraphFactor: Send + Sync + std::fmt::Debug {
         jacobian: &mut [f64],
     ) -> Result<(), EvalError>;
 
-    /// Whether the factor depends on exactly one variable (a prior-like,
-    /// absolute factor that fixes the gauge).
+    /// Whether the factor fixes the gauge of its part of the graph: by
+    /// default, whether it depends on exactly one variable (a prior-like,
+    /// absolute factor); a [`BinaryFactor`] asks its residual
+    /// ([`BinaryResidual::fixes_gauge`]).
     fn is_absolute(&self) -> bool {
         self.keys().len() == 1
     }
@@ -105,18 +123,31 @@ pub trait GraphFactor: Send + Sync + std::fmt::Debug {
     }
 }
 
-fn typed<const D: usize, V: Variable<D>>(
-    values: &Values,
-    slot: usize,
+/// The variable at `position` of a factor's `slots` as a `V`.
+fn typed<'v, const D: usize, V: Variable<D>>(
+    values: &'v Values,
+    slots: &[usize],
     position: usize,
-) -> Result<&V, EvalError> {
-    V::from_value(values.at(slot)).ok_or(EvalError::WrongType(position))
+) -> Result<&'v V, EvalError> {
+    slots
+        .get(position)
+        .filter(|&&slot| slot < values.len())
+        .and_then(|&slot| values.entry(slot).typed::<D, V>())
+        .ok_or(EvalError::WrongType(position))
 }
 
-/// A [`UnaryResidual`] on one key with its noise and optional kernel.
+/// What a factor's keys may be: [`VarId`] or [`Key`].
+pub trait FactorKey: Copy + std::fmt::Debug + Send + Sync + 'static + Into<Key> {}
+
+impl FactorKey for VarId {}
+
+impl FactorKey for Key {}
+
+/// A [`UnaryResidual`] on one key (a [`VarId`], or a [`Key`] for a user
+/// variable) with its noise and optional kernel.
 #[derive(Debug, Clone)]
-pub struct UnaryFactor<T, const D: usize, const R: usize> {
-    key: [VarId; 1],
+pub struct UnaryFactor<T, const D: usize, const R: usize, K = VarId> {
+    key: [K; 1],
     residual: T,
     /// The noise's upper-triangular square-root information `R`; the
     /// factor keeps only what whitening needs (not the whole [`Gaussian`]).
@@ -124,9 +155,9 @@ pub struct UnaryFactor<T, const D: usize, const R: usize> {
     kernel: Option<RobustKernel>,
 }
 
-impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> UnaryFactor<T, D, R> {
+impl<T: UnaryResidual<D, R>, const D: usize, const R: usize, K: FactorKey> UnaryFactor<T, D, R, K> {
     /// A factor on `key`.
-    pub fn new(key: VarId, residual: T, noise: Gaussian<R>) -> Self {
+    pub fn new(key: K, residual: T, noise: Gaussian<R>) -> Self {
         Self {
             key: [key],
             residual,
@@ -155,8 +186,10 @@ impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> UnaryFactor<T, D, R
     }
 }
 
-impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> GraphFactor for UnaryFactor<T, D, R> {
-    fn keys(&self) -> &[VarId] {
+impl<T: UnaryResidual<D, R>, const D: usize, const R: usize, K: FactorKey> GraphFactor<K>
+    for UnaryFactor<T, D, R, K>
+{
+    fn keys(&self) -> &[K] {
         &self.key
     }
     fn key_dims(&self) -> &[usize] {
@@ -174,7 +207,7 @@ impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> GraphFactor for Una
         slots: &[usize],
         residual: &mut [f64],
     ) -> Result<(), EvalError> {
-        let x = typed::<D, T::Var>(values, slots[0], 0)?;
+        let x = typed::<D, T::Var>(values, slots, 0)?;
         residual.copy_from_slice((self.sqrt_information * self.residual.residual(x)).as_slice());
         Ok(())
     }
@@ -185,7 +218,7 @@ impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> GraphFactor for Una
         residual: &mut [f64],
         jacobian: &mut [f64],
     ) -> Result<(), EvalError> {
-        let x = typed::<D, T::Var>(values, slots[0], 0)?;
+        let x = typed::<D, T::Var>(values, slots, 0)?;
         let (r, j) = self.residual.evaluate(x);
         residual.copy_from_slice((self.sqrt_information * r).as_slice());
         jacobian.copy_from_slice((self.sqrt_information * j).as_slice());
@@ -193,10 +226,11 @@ impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> GraphFactor for Una
     }
 }
 
-/// A [`BinaryResidual`] on two keys with its noise and optional kernel.
+/// A [`BinaryResidual`] on two keys (both [`VarId`]s, or both [`Key`]s when
+/// a variable is a user type) with its noise and optional kernel.
 #[derive(Debug, Clone)]
-pub struct BinaryFactor<T, const DA: usize, const DB: usize, const R: usize> {
-    keys: [VarId; 2],
+pub struct BinaryFactor<T, const DA: usize, const DB: usize, const R: usize, K = VarId> {
+    keys: [K; 2],
     residual: T,
     /// The noise's upper-triangular square-root information `R`; the
     /// factor keeps only what whitening needs (not the whole [`Gaussian`]).
@@ -204,11 +238,11 @@ pub struct BinaryFactor<T, const DA: usize, const DB: usize, const R: usize> {
     kernel: Option<RobustKernel>,
 }
 
-impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: usize>
-    BinaryFactor<T, DA, DB, R>
+impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: usize, K: FactorKey>
+    BinaryFactor<T, DA, DB, R, K>
 {
     /// A factor on `(a, b)`.
-    pub fn new(a: VarId, b: VarId, residual: T, noise: Gaussian<R>) -> Self {
+    pub fn new(a: K, b: K, residual: T, noise: Gaussian<R>) -> Self {
         Self {
             keys: [a, b],
             residual,
@@ -237,10 +271,10 @@ impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: us
     }
 }
 
-impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: usize> GraphFactor
-    for BinaryFactor<T, DA, DB, R>
+impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: usize, K: FactorKey>
+    GraphFactor<K> for BinaryFactor<T, DA, DB, R, K>
 {
-    fn keys(&self) -> &[VarId] {
+    fn keys(&self) -> &[K] {
         &self.keys
     }
     fn key_dims(&self) -> &[usize] {
@@ -258,8 +292,8 @@ impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: us
         slots: &[usize],
         residual: &mut [f64],
     ) -> Result<(), EvalError> {
-        let a = typed::<DA, T::A>(values, slots[0], 0)?;
-        let b = typed::<DB, T::B>(values, slots[1], 1)?;
+        let a = typed::<DA, T::A>(values, slots, 0)?;
+        let b = typed::<DB, T::B>(values, slots, 1)?;
         residual.copy_from_slice((self.sqrt_information * self.residual.residual(a, b)).as_slice());
         Ok(())
     }
@@ -270,13 +304,16 @@ impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: us
         residual: &mut [f64],
         jacobian: &mut [f64],
     ) -> Result<(), EvalError> {
-        let a = typed::<DA, T::A>(values, slots[0], 0)?;
-        let b = typed::<DB, T::B>(values, slots[1], 1)?;
+        let a = typed::<DA, T::A>(values, slots, 0)?;
+        let b = typed::<DB, T::B>(values, slots, 1)?;
         let (r, ja, jb) = self.residual.evaluate(a, b);
         residual.copy_from_slice((self.sqrt_information * r).as_slice());
         let (left, right) = jacobian.split_at_mut(R * DA);
         left.copy_from_slice((self.sqrt_information * ja).as_slice());
         right.copy_from_slice((self.sqrt_information * jb).as_slice());
         Ok(())
+    }
+    fn is_absolute(&self) -> bool {
+        self.residual.fixes_gauge()
     }
 }

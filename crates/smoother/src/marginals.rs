@@ -9,11 +9,16 @@
 //! for the unit columns of that variable only, with the factorisation
 //! computed once; no dense inverse is formed. Variables held fixed
 //! (including gauge anchors) have no marginal.
+//!
+//! User variables (see [`crate::values`]) are handled alike, through
+//! [`marginal_covariances_of`]; their covariance is over the `delta` of
+//! their [`crate::Variable::oplus`].
 
 use crate::error::SmootherError;
 use crate::linear::{FactorizationError, LinearSolverKind};
 use crate::problem::Problem;
 use crate::system::{Gauge, System};
+use crate::values::Key;
 use diptych_datasets::VarId;
 use nalgebra::DMatrix;
 use std::collections::BTreeMap;
@@ -27,6 +32,23 @@ pub fn marginal_covariances(
     keys: &[VarId],
     gauge: Gauge,
 ) -> Result<BTreeMap<VarId, DMatrix<f64>>, SmootherError> {
+    marginals(problem, keys, gauge)
+}
+
+/// As [`marginal_covariances`], for keys that may name user variables.
+pub fn marginal_covariances_of(
+    problem: &Problem,
+    keys: &[Key],
+    gauge: Gauge,
+) -> Result<BTreeMap<Key, DMatrix<f64>>, SmootherError> {
+    marginals(problem, keys, gauge)
+}
+
+fn marginals<K: Copy + Ord + Into<Key>>(
+    problem: &Problem,
+    keys: &[K],
+    gauge: Gauge,
+) -> Result<BTreeMap<K, DMatrix<f64>>, SmootherError> {
     let mut system = System::new(problem, gauge, LinearSolverKind::Cholesky)?;
     system.linearize(problem, &problem.values)?;
     let n = system.dim();
@@ -35,20 +57,16 @@ pub fn marginal_covariances(
         .solve_damped(0.0, &mut scratch)
         .map_err(|e| match e {
             FactorizationError::NotPositiveDefinite { column }
-            | FactorizationError::RankDeficient { column } => SmootherError::RankDeficient {
-                vars: system.variables_at(problem, column),
-            },
+            | FactorizationError::RankDeficient { column } => {
+                SmootherError::rank_deficient(system.variables_at(problem, column))
+            }
             FactorizationError::Other(m) => SmootherError::Linear(m),
         })?;
     let mut out = BTreeMap::new();
     for &key in keys {
-        let slot = problem
-            .values
-            .slot(key)
-            .ok_or(SmootherError::UnknownVariable(key))?;
-        let (start, dim) = system
-            .columns_of(slot)
-            .ok_or(SmootherError::UnknownVariable(key))?;
+        let unknown = || SmootherError::unknown(key.into());
+        let slot = problem.values.slot_of(key).ok_or_else(unknown)?;
+        let (start, dim) = system.columns_of(slot).ok_or_else(unknown)?;
         let mut rhs = vec![0.0; n * dim];
         for k in 0..dim {
             rhs[k * n + start + k] = 1.0;
@@ -70,6 +88,23 @@ pub fn dense_information(
     keys: &[VarId],
     gauge: Gauge,
 ) -> Result<(DMatrix<f64>, Vec<usize>), SmootherError> {
+    dense(problem, keys, gauge)
+}
+
+/// As [`dense_information`], for keys that may name user variables.
+pub fn dense_information_of(
+    problem: &Problem,
+    keys: &[Key],
+    gauge: Gauge,
+) -> Result<(DMatrix<f64>, Vec<usize>), SmootherError> {
+    dense(problem, keys, gauge)
+}
+
+fn dense<K: Copy + Into<Key>>(
+    problem: &Problem,
+    keys: &[K],
+    gauge: Gauge,
+) -> Result<(DMatrix<f64>, Vec<usize>), SmootherError> {
     let mut system = System::new(problem, gauge, LinearSolverKind::Cholesky)?;
     system.linearize(problem, &problem.values)?;
     let hessian = system
@@ -78,13 +113,9 @@ pub fn dense_information(
     let dense = crate::linear::upper_to_dense(hessian);
     let mut starts = Vec::with_capacity(keys.len());
     for &key in keys {
-        let slot = problem
-            .values
-            .slot(key)
-            .ok_or(SmootherError::UnknownVariable(key))?;
-        let (start, _) = system
-            .columns_of(slot)
-            .ok_or(SmootherError::UnknownVariable(key))?;
+        let unknown = || SmootherError::unknown(key.into());
+        let slot = problem.values.slot_of(key).ok_or_else(unknown)?;
+        let (start, _) = system.columns_of(slot).ok_or_else(unknown)?;
         starts.push(start);
     }
     Ok((dense, starts))

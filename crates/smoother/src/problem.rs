@@ -4,8 +4,8 @@
 use crate::error::{FactorRef, SmootherError};
 use crate::factor::{EvalError, GraphFactor};
 use crate::kernel::RobustKernel;
-use crate::values::{Values, is_finite, tangent_dim};
-use diptych_datasets::{FactorKind, PoseGraph, Value, VarId};
+use crate::values::{Entry, Key, Values, is_finite};
+use diptych_datasets::{FactorKind, PoseGraph, Value};
 use diptych_models::NoiseError;
 
 /// Values, factors and the set of variables held fixed.
@@ -17,10 +17,119 @@ use diptych_models::NoiseError;
 #[derive(Debug, Default)]
 pub struct Problem {
     pub(crate) values: Values,
-    pub(crate) factors: Vec<Box<dyn GraphFactor>>,
+    pub(crate) factors: Vec<ProblemFactor>,
     pub(crate) slots: Vec<Vec<usize>>,
     pub(crate) lines: Vec<Option<usize>>,
     pub(crate) fixed: Vec<bool>,
+}
+
+/// A factor as a [`Problem`] holds it: over built-in variables only (added
+/// by [`Problem::add_factor`], or read from a pose graph), or over any
+/// [`Key`]s (added by [`Problem::add_keyed_factor`]).
+#[derive(Debug)]
+pub enum ProblemFactor {
+    /// A factor over [`diptych_datasets::VarId`]s.
+    Builtin(Box<dyn GraphFactor>),
+    /// A factor over [`Key`]s.
+    Keyed(Box<dyn GraphFactor<Key>>),
+}
+
+impl ProblemFactor {
+    /// Number of variables.
+    pub fn num_keys(&self) -> usize {
+        match self {
+            Self::Builtin(f) => f.keys().len(),
+            Self::Keyed(f) => f.keys().len(),
+        }
+    }
+    /// The key at `position` (in [`ProblemFactor::key_dims`] order).
+    pub fn key(&self, position: usize) -> Option<Key> {
+        match self {
+            Self::Builtin(f) => f.keys().get(position).map(|&k| Key::Var(k)),
+            Self::Keyed(f) => f.keys().get(position).copied(),
+        }
+    }
+    /// Every key, in order.
+    pub fn keys(&self) -> Vec<Key> {
+        (0..self.num_keys()).filter_map(|i| self.key(i)).collect()
+    }
+    /// See [`GraphFactor::key_dims`].
+    pub fn key_dims(&self) -> &[usize] {
+        match self {
+            Self::Builtin(f) => f.key_dims(),
+            Self::Keyed(f) => f.key_dims(),
+        }
+    }
+    /// See [`GraphFactor::residual_dim`].
+    pub fn residual_dim(&self) -> usize {
+        match self {
+            Self::Builtin(f) => f.residual_dim(),
+            Self::Keyed(f) => f.residual_dim(),
+        }
+    }
+    /// See [`GraphFactor::kernel`].
+    pub fn kernel(&self) -> Option<&RobustKernel> {
+        match self {
+            Self::Builtin(f) => f.kernel(),
+            Self::Keyed(f) => f.kernel(),
+        }
+    }
+    /// See [`GraphFactor::is_absolute`].
+    pub fn is_absolute(&self) -> bool {
+        match self {
+            Self::Builtin(f) => f.is_absolute(),
+            Self::Keyed(f) => f.is_absolute(),
+        }
+    }
+    /// See [`GraphFactor::whitened_residual`].
+    pub fn whitened_residual(
+        &self,
+        values: &Values,
+        slots: &[usize],
+        residual: &mut [f64],
+    ) -> Result<(), EvalError> {
+        match self {
+            Self::Builtin(f) => f.whitened_residual(values, slots, residual),
+            Self::Keyed(f) => f.whitened_residual(values, slots, residual),
+        }
+    }
+    /// See [`GraphFactor::linearize`].
+    pub fn linearize(
+        &self,
+        values: &Values,
+        slots: &[usize],
+        residual: &mut [f64],
+        jacobian: &mut [f64],
+    ) -> Result<(), EvalError> {
+        match self {
+            Self::Builtin(f) => f.linearize(values, slots, residual, jacobian),
+            Self::Keyed(f) => f.linearize(values, slots, residual, jacobian),
+        }
+    }
+    /// See [`GraphFactor::cost_from_whitened`].
+    pub fn cost_from_whitened(&self, whitened: &[f64]) -> f64 {
+        match self {
+            Self::Builtin(f) => f.cost_from_whitened(whitened),
+            Self::Keyed(f) => f.cost_from_whitened(whitened),
+        }
+    }
+    /// The key at `position`, which must be below [`ProblemFactor::num_keys`].
+    fn key_at(&self, position: usize) -> Key {
+        match self {
+            Self::Builtin(f) => Key::Var(f.keys()[position]),
+            Self::Keyed(f) => f.keys()[position],
+        }
+    }
+    /// The error of an evaluation that found the variable at `position` of
+    /// the wrong type.
+    pub(crate) fn wrong_type(&self, origin: FactorRef, position: usize) -> SmootherError {
+        match self.key(position) {
+            Some(key) => SmootherError::type_mismatch(origin, key),
+            None => SmootherError::Linear(format!(
+                "{origin} reports a wrong type at key position {position}, which it does not have"
+            )),
+        }
+    }
 }
 
 fn matrix_finite<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> bool {
@@ -90,7 +199,7 @@ impl Problem {
                 },
                 _ => SmootherError::BadInformation { factor: origin },
             })?;
-            problem.push_factor(factor, f.line)?;
+            problem.push_factor(ProblemFactor::Builtin(factor), f.line)?;
         }
         for &var in &graph.fixed {
             problem.fix(var)?;
@@ -98,42 +207,44 @@ impl Problem {
         Ok(problem)
     }
 
-    /// Adds a factor; returns its index. Fails if a key has no value, has a
-    /// value of another type, or appears twice.
+    /// Adds a factor on built-in variables; returns its index. Fails if a
+    /// key has no value, has a value of another type, or appears twice.
     pub fn add_factor(&mut self, factor: Box<dyn GraphFactor>) -> Result<usize, SmootherError> {
-        self.push_factor(factor, None)
+        self.push_factor(ProblemFactor::Builtin(factor), None)
+    }
+
+    /// Adds a factor whose keys may name user variables (see
+    /// [`crate::values`]); returns its index. Fails as
+    /// [`Problem::add_factor`] does.
+    pub fn add_keyed_factor(
+        &mut self,
+        factor: Box<dyn GraphFactor<Key>>,
+    ) -> Result<usize, SmootherError> {
+        self.push_factor(ProblemFactor::Keyed(factor), None)
     }
 
     fn push_factor(
         &mut self,
-        factor: Box<dyn GraphFactor>,
+        factor: ProblemFactor,
         line: Option<usize>,
     ) -> Result<usize, SmootherError> {
         let origin = FactorRef {
             index: self.factors.len(),
             line,
         };
-        let keys = factor.keys();
-        let mut slots = Vec::with_capacity(keys.len());
-        for (i, &var) in keys.iter().enumerate() {
+        let n = factor.num_keys();
+        let mut slots = Vec::with_capacity(n);
+        for i in 0..n {
+            let key = factor.key_at(i);
             let slot = self
                 .values
-                .slot(var)
-                .ok_or(SmootherError::MissingVariable {
-                    factor: origin,
-                    var,
-                })?;
-            if keys[..i].contains(&var) {
-                return Err(SmootherError::RepeatedVariable {
-                    factor: origin,
-                    var,
-                });
+                .slot_of(key)
+                .ok_or(SmootherError::missing(origin, key))?;
+            if slots.contains(&slot) {
+                return Err(SmootherError::repeated(origin, key));
             }
-            if tangent_dim(self.values.at(slot)) != factor.key_dims()[i] {
-                return Err(SmootherError::TypeMismatch {
-                    factor: origin,
-                    var,
-                });
+            if self.values.dim_at(slot) != factor.key_dims().get(i).copied() {
+                return Err(SmootherError::type_mismatch(origin, key));
             }
             slots.push(slot);
         }
@@ -141,10 +252,7 @@ impl Problem {
         if let Err(EvalError::WrongType(i)) =
             factor.whitened_residual(&self.values, &slots, &mut residual)
         {
-            return Err(SmootherError::TypeMismatch {
-                factor: origin,
-                var: keys[i],
-            });
+            return Err(factor.wrong_type(origin, i));
         }
         self.factors.push(factor);
         self.slots.push(slots);
@@ -152,19 +260,20 @@ impl Problem {
         Ok(origin.index)
     }
 
-    /// Holds `key` at its current value.
-    pub fn fix(&mut self, key: VarId) -> Result<(), SmootherError> {
+    /// Holds `key` (a [`diptych_datasets::VarId`] or a [`Key`]) at its current value.
+    pub fn fix(&mut self, key: impl Into<Key>) -> Result<(), SmootherError> {
+        let key = key.into();
         let slot = self
             .values
-            .slot(key)
-            .ok_or(SmootherError::UnknownVariable(key))?;
+            .slot_of(key)
+            .ok_or(SmootherError::unknown(key))?;
         self.fixed[slot] = true;
         Ok(())
     }
 
     /// Whether `key` is held fixed.
-    pub fn is_fixed(&self, key: VarId) -> bool {
-        self.values.slot(key).is_some_and(|s| self.fixed[s])
+    pub fn is_fixed(&self, key: impl Into<Key>) -> bool {
+        self.values.slot_of(key).is_some_and(|s| self.fixed[s])
     }
 
     /// The current values.
@@ -172,30 +281,35 @@ impl Problem {
         &self.values
     }
 
-    /// Replaces the values of the variables present in `values` (others keep theirs).
+    /// Replaces the values of the variables present in `values`, built-in
+    /// and user (others keep theirs). On error nothing changes.
     pub fn set_values(&mut self, values: &Values) -> Result<(), SmootherError> {
-        for (key, value) in values.iter() {
+        let mut moves = Vec::with_capacity(values.len());
+        for (from, key) in values.keys().enumerate() {
             let slot = self
                 .values
-                .slot(key)
-                .ok_or(SmootherError::UnknownVariable(key))?;
-            if tangent_dim(value) != tangent_dim(self.values.at(slot))
-                || std::mem::discriminant(value) != std::mem::discriminant(self.values.at(slot))
-            {
-                return Err(SmootherError::Initialisation(format!(
-                    "{key:?} changes type"
-                )));
+                .slot_of(key)
+                .ok_or(SmootherError::unknown(key))?;
+            let (new, old) = (values.entry(from), self.values.entry(slot));
+            if !new.same_type(&old) {
+                return Err(SmootherError::Initialisation(format!("{key} changes type")));
             }
-            if !is_finite(value) {
-                return Err(SmootherError::NonFiniteValue { var: key });
+            if !new.all_finite() {
+                return Err(SmootherError::non_finite_value(key));
             }
-            self.values.set_at(slot, *value);
+            moves.push((slot, from));
+        }
+        for (slot, from) in moves {
+            match values.entry(from) {
+                Entry::Builtin(v) => self.values.set_at(slot, *v),
+                Entry::User(u) => self.values.set_user_at(slot, u),
+            }
         }
         Ok(())
     }
 
     /// The factors, in insertion order.
-    pub fn factors(&self) -> &[Box<dyn GraphFactor>] {
+    pub fn factors(&self) -> &[ProblemFactor] {
         &self.factors
     }
 
@@ -233,10 +347,7 @@ impl Problem {
             };
             factor
                 .whitened_residual(values, &self.slots[i], buf)
-                .map_err(|EvalError::WrongType(k)| SmootherError::TypeMismatch {
-                    factor: self.factor_ref(i),
-                    var: factor.keys()[k],
-                })?;
+                .map_err(|EvalError::WrongType(k)| factor.wrong_type(self.factor_ref(i), k))?;
             let c = factor.cost_from_whitened(buf);
             if !c.is_finite() {
                 return Err(SmootherError::NonFiniteFactor {

@@ -353,7 +353,7 @@ impl Run<'_, '_> {
                 if vars.is_empty() {
                     vars = self.system.variables_at(self.problem, column);
                 }
-                SmootherError::RankDeficient { vars }
+                SmootherError::rank_deficient(vars)
             }
             FactorizationError::Other(m) => SmootherError::Linear(m),
         }

@@ -10,7 +10,7 @@ use crate::linear::{
     SolverBackend, SystemLayout, block_amd_order,
 };
 use crate::problem::Problem;
-use crate::values::{Values, tangent_dim};
+use crate::values::{Key, Values};
 use diptych_datasets::VarId;
 use faer::sparse::SparseColMatRef;
 
@@ -19,10 +19,15 @@ use faer::sparse::SparseColMatRef;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Gauge {
     /// Hold the first pose (smallest key) of each such part fixed at its
-    /// current value. The anchor adds no term to the cost.
+    /// current value, or its first landmark if it has no pose. The anchor
+    /// adds no term to the cost. A part made of user variables only is
+    /// never anchored (the smoother does not know their gauge): a free
+    /// direction there is left to the solver, and Gauss-Newton reports it
+    /// as [`SmootherError::RankDeficientKeys`].
     #[default]
     AnchorFirstPose,
-    /// Report [`SmootherError::GaugeFreedom`].
+    /// Report [`SmootherError::GaugeFreedom`] (for parts with a built-in
+    /// variable).
     Error,
 }
 
@@ -57,12 +62,12 @@ pub(crate) fn resolve_gauge(
             parent[a] = b;
         }
     }
-    let free: Vec<VarId> = (0..n)
+    let free: Vec<Key> = (0..n)
         .filter(|&s| !used[s] && !problem.fixed[s])
-        .map(|s| problem.values.key_at(s))
+        .filter_map(|s| problem.values.key_of(s))
         .collect();
     if !free.is_empty() {
-        return Err(SmootherError::Unconstrained { vars: free });
+        return Err(SmootherError::unconstrained(free));
     }
     let mut anchored_root = vec![false; n];
     for (s, (&abs, &fix)) in absolute.iter().zip(&problem.fixed).enumerate() {
@@ -71,14 +76,17 @@ pub(crate) fn resolve_gauge(
             anchored_root[r] = true;
         }
     }
-    // First pose (or first variable) of every unanchored component, by key.
+    // First pose (or first built-in variable) of every unanchored
+    // component, by key; the built-in variables are the first slots.
     let mut candidate: Vec<Option<usize>> = vec![None; n];
     for s in 0..n {
         let r = find(&mut parent, s);
+        let Some(Key::Var(key)) = problem.values.key_of(s) else {
+            continue;
+        };
         if anchored_root[r] {
             continue;
         }
-        let key = problem.values.key_at(s);
         let better = match candidate[r] {
             None => true,
             Some(c) => {
@@ -161,7 +169,9 @@ impl System {
         kind: LinearSolverKind,
     ) -> Result<Self, SmootherError> {
         let (fixed, anchors) = resolve_gauge(problem, gauge)?;
-        let dims: Vec<usize> = problem.values.iter().map(|(_, v)| tangent_dim(v)).collect();
+        let dims: Vec<usize> = (0..problem.values.len())
+            .map(|s| problem.values.entry(s).dim())
+            .collect();
         let slot_refs: Vec<&[usize]> = problem.slots.iter().map(|s| s.as_slice()).collect();
         let order = block_amd_order(dims.len(), &fixed, &slot_refs);
         let layout = SystemLayout::build(&dims, &fixed, &slot_refs, &order);
@@ -230,10 +240,10 @@ impl System {
     }
 
     /// The keys of the variables whose columns include `column` (for reports).
-    pub fn variables_at(&self, problem: &Problem, column: usize) -> Vec<VarId> {
+    pub fn variables_at(&self, problem: &Problem, column: usize) -> Vec<Key> {
         self.column_var
             .get(column)
-            .map(|&s| problem.values.key_at(s))
+            .and_then(|&s| problem.values.key_of(s))
             .into_iter()
             .collect()
     }
@@ -254,10 +264,7 @@ impl System {
             let jac = &mut self.jacobian[..rows * total];
             factor
                 .linearize(values, slots, res, jac)
-                .map_err(|EvalError::WrongType(k)| SmootherError::TypeMismatch {
-                    factor: problem.factor_ref(i),
-                    var: factor.keys()[k],
-                })?;
+                .map_err(|EvalError::WrongType(k)| factor.wrong_type(problem.factor_ref(i), k))?;
             let e2: f64 = res.iter().map(|v| v * v).sum();
             if !e2.is_finite() || jac.iter().any(|v| !v.is_finite()) {
                 let what = if e2.is_finite() {
@@ -517,7 +524,7 @@ impl System {
     /// Free variables whose own diagonal block of `H` is singular (smallest
     /// eigenvalue at most `1e-10` times the largest): what the factors on
     /// them cannot determine even with every other variable known.
-    pub fn deficient_variables(&self, problem: &Problem) -> Vec<VarId> {
+    pub fn deficient_variables(&self, problem: &Problem) -> Vec<Key> {
         let width = self.dims.iter().copied().max().unwrap_or(0);
         // Entry (k, l) of the block of the variable whose first column is c
         // at (c + k) * width + l.
@@ -550,7 +557,7 @@ impl System {
             let max = eig.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             let min = eig.iter().fold(f64::INFINITY, |m, &v| m.min(v));
             if max == 0.0 || min <= 1e-10 * max {
-                out.push(problem.values.key_at(slot));
+                out.extend(problem.values.key_of(slot));
             }
         }
         out

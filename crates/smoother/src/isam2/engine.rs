@@ -6,7 +6,7 @@ use super::tree::{BayesTree, NONE, TopProblem};
 use super::{Isam2Error, Isam2Params, UpdateResult};
 use crate::error::{FactorRef, SmootherError};
 use crate::factor::{EvalError, GraphFactor};
-use crate::values::{Values, is_finite, retract, tangent_dim};
+use crate::values::{Key, Values, is_finite, retract, tangent_dim};
 use diptych_datasets::{Value, VarId};
 
 /// A factor of the estimator with its variables and its linearisation at
@@ -216,6 +216,12 @@ impl Isam2 {
     }
 
     fn check_new_values(&self, new_values: &Values) -> Result<(), Isam2Error> {
+        if let Some(symbol) = new_values.keys().find_map(|k| match k {
+            Key::User(symbol) => Some(symbol),
+            Key::Var(_) => None,
+        }) {
+            return Err(Isam2Error::UserVariable(symbol));
+        }
         for (key, value) in new_values.iter() {
             if self.theta.slot(key).is_some() {
                 return Err(Isam2Error::VariableExists(key));

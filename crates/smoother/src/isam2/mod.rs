@@ -70,6 +70,7 @@ pub use estimator::{Association, Isam2Estimator, Isam2EstimatorConfig};
 pub use replay::{ReplayOptions, ReplayReport, ReplayStep, replay_graph, replay_graph_with};
 
 use crate::error::SmootherError;
+use crate::values::Symbol;
 use diptych_datasets::{Value, VarId};
 use serde::{Deserialize, Serialize};
 
@@ -245,4 +246,11 @@ pub enum Isam2Error {
     /// A factor index to remove does not name a current factor.
     #[error("factor #{0} is not a current factor (never added, or already removed)")]
     UnknownFactor(usize),
+    /// A new value is a user-defined variable type, which only the batch
+    /// smoother supports; iSAM2 holds the built-in SE2, SE3, Point2 and
+    /// Point3 variables.
+    #[error(
+        "{0} is a user-defined variable: iSAM2 supports only the built-in variable types (the batch smoother takes any)"
+    )]
+    UserVariable(Symbol),
 }

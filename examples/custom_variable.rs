@@ -1,0 +1,152 @@
+//! Adding your own variable type to the smoother: a compass whose readings
+//! carry an unknown constant heading offset, estimated jointly with the
+//! poses of a robot driving a square.
+//!
+//! Run with `cargo run --release --example custom_variable`.
+
+use diptych::datasets::Value;
+use diptych::geometry::{LieGroup, Se2, So2};
+use diptych::models::{Gaussian, wrap_angle};
+use diptych::smoother::factors::{Between, PosePrior};
+use diptych::smoother::{
+    BinaryFactor, BinaryResidual, Gauge, Key, Problem, SolverOptions, Symbol, UnaryFactor, Values,
+    Variable, X, marginal_covariances_of, optimize,
+};
+use nalgebra::{Matrix1, Matrix1x3, Vector1};
+
+/// The compass's heading offset: it reads `heading + offset`. Tangent:
+/// one angle in radians, `B (+) d = B * Exp(d)` in SO2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct HeadingOffset(So2);
+
+impl Variable<1> for HeadingOffset {
+    fn oplus(&self, delta: &Vector1<f64>) -> Self {
+        Self(self.0.retract(delta))
+    }
+    fn all_finite(&self) -> bool {
+        self.0.cos().is_finite() && self.0.sin().is_finite()
+    }
+}
+
+/// A compass reading `z` (radians) of a pose through the offset `B`:
+/// `r = Log(Exp(z)^-1 * R(theta) * B)`. The right perturbations of the
+/// heading and of the offset each move `r` by their increment, so the
+/// Jacobians are `[0, 0, 1]` and `1`.
+#[derive(Debug, Clone, Copy)]
+struct BiasedCompass {
+    z: f64,
+}
+
+impl BinaryResidual<3, 1, 1> for BiasedCompass {
+    type A = Se2;
+    type B = HeadingOffset;
+    fn evaluate(
+        &self,
+        pose: &Se2,
+        offset: &HeadingOffset,
+    ) -> (Vector1<f64>, Matrix1x3<f64>, Matrix1<f64>) {
+        let predicted = pose.rotation.compose(&offset.0);
+        let r = So2::from_angle(self.z).between(&predicted).log();
+        (r, Matrix1x3::new(0.0, 0.0, 1.0), Matrix1::identity())
+    }
+}
+
+/// A fixed, zero-mean-looking error sequence standing in for sensor noise.
+fn error(k: usize, scale: f64) -> f64 {
+    scale * (1.7 * k as f64 + 0.3).sin()
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let true_offset = 0.15;
+    let offset_key = Symbol::new('c', 0);
+    // Four sides of five one-metre steps, turning left at each corner.
+    let steps: Vec<Se2> = (0..20)
+        .map(|k| {
+            let turn = if k % 5 == 4 {
+                std::f64::consts::FRAC_PI_2
+            } else {
+                0.0
+            };
+            Se2::new(1.0, 0.0, turn)
+        })
+        .collect();
+    let mut truth = vec![Se2::identity()];
+    for step in &steps {
+        truth.push(truth[truth.len() - 1].compose(step));
+    }
+
+    // Odometry with small errors, chained into the initial guess; the
+    // offset starts at zero.
+    let odometry: Vec<Se2> = steps
+        .iter()
+        .enumerate()
+        .map(|(k, s)| s.retract(&[error(k, 0.02), error(k + 7, 0.02), error(k + 3, 0.01)].into()))
+        .collect();
+    let mut values = Values::new();
+    let mut guess = Se2::identity();
+    values.insert(X(0), Value::Pose2(guess));
+    for (k, z) in odometry.iter().enumerate() {
+        guess = guess.compose(z);
+        values.insert(X(k as u64 + 1), Value::Pose2(guess));
+    }
+    values.insert_variable(offset_key, HeadingOffset(So2::from_angle(0.0)))?;
+
+    let mut problem = Problem::new(values);
+    problem.add_factor(Box::new(UnaryFactor::new(
+        X(0),
+        PosePrior::new(Se2::identity()),
+        Gaussian::from_sigmas([1e-3; 3])?,
+    )))?;
+    let odometry_noise = Gaussian::from_sigmas([0.02, 0.02, 0.01])?;
+    for (k, z) in odometry.iter().enumerate() {
+        problem.add_factor(Box::new(BinaryFactor::new(
+            X(k as u64),
+            X(k as u64 + 1),
+            Between::new(*z),
+            odometry_noise,
+        )))?;
+    }
+    // The compass factors name the offset by its symbol, so they take keys.
+    let compass_noise = Gaussian::from_sigmas([0.02])?;
+    for (k, pose) in truth.iter().enumerate() {
+        let z = wrap_angle(pose.theta() + true_offset + error(k + 11, 0.02));
+        problem.add_keyed_factor(Box::new(BinaryFactor::new(
+            Key::from(X(k as u64)),
+            Key::from(offset_key),
+            BiasedCompass { z },
+            compass_noise,
+        )))?;
+    }
+
+    let report = optimize(&mut problem, &SolverOptions::default())?;
+    println!(
+        "cost {:.3e} -> {:.3e} in {} iterations",
+        report.initial_cost, report.final_cost, report.iterations
+    );
+    let offset = problem
+        .values()
+        .variable::<HeadingOffset, 1>(offset_key)
+        .ok_or("the offset is missing")?;
+    let key = Key::from(offset_key);
+    let covariance = marginal_covariances_of(&problem, &[key], Gauge::default())?;
+    println!(
+        "compass offset {key}: {:.4} rad +- {:.4} (true {true_offset:.4})",
+        offset.0.angle(),
+        covariance[&key][(0, 0)].sqrt()
+    );
+    for k in [5u64, 10, 15, 20] {
+        if let Some(p) = problem.values().pose2(X(k)) {
+            let t = truth[k as usize];
+            println!(
+                "x{k}: ({:.3}, {:.3}, {:.3}), true ({:.3}, {:.3}, {:.3})",
+                p.x(),
+                p.y(),
+                p.theta(),
+                t.x(),
+                t.y(),
+                t.theta()
+            );
+        }
+    }
+    Ok(())
+}
