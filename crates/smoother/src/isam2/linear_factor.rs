@@ -272,6 +272,27 @@ mod tests {
         (from_kind(&kind, None).expect("valid"), values)
     }
 
+    /// `linearize` of the two-key `factor` at `values`, its keys in slots
+    /// 0 and 1 and numbered 4 and 7, with their `free` flags.
+    fn linearized(
+        factor: &dyn GraphFactor,
+        values: &Values,
+        free: [bool; 2],
+        factorization: Factorization,
+    ) -> Option<LinearFactor> {
+        linearize(
+            factor,
+            values,
+            &[0, 1],
+            &[4, 7],
+            &free,
+            factorization,
+            origin(),
+            &mut Vec::new(),
+        )
+        .expect("linearised")
+    }
+
     fn origin() -> FactorRef {
         FactorRef {
             index: 0,
@@ -306,18 +327,8 @@ mod tests {
         let dx = DVector::from_column_slice(&steps);
         let expected = 0.5 * (&r + &j * &dx).norm_squared();
         for factorization in [Factorization::Cholesky, Factorization::Qr] {
-            let linear = linearize(
-                factor.as_ref(),
-                &values,
-                &[0, 1],
-                &[4, 7],
-                &[true, true],
-                factorization,
-                origin(),
-                &mut Vec::new(),
-            )
-            .expect("linearised")
-            .expect("free");
+            let linear =
+                linearized(factor.as_ref(), &values, [true, true], factorization).expect("free");
             let model = linear.model_cost(&delta, &offsets, &mut Vec::new());
             assert!((model - expected).abs() < 1e-12 * expected.max(1.0));
             let (info, eta) = information(&linear);
@@ -334,18 +345,8 @@ mod tests {
         factor
             .linearize(&values, &[0, 1], &mut residual, &mut jacobian)
             .expect("typed");
-        let linear = linearize(
-            factor.as_ref(),
-            &values,
-            &[0, 1],
-            &[4, 7],
-            &[false, true],
-            Factorization::Qr,
-            origin(),
-            &mut Vec::new(),
-        )
-        .expect("linearised")
-        .expect("free");
+        let linear =
+            linearized(factor.as_ref(), &values, [false, true], Factorization::Qr).expect("free");
         let LinearForm::Jacobian { a, b } = &linear.form else {
             panic!("QR linearises in Jacobian form");
         };
@@ -359,47 +360,17 @@ mod tests {
     fn a_fixed_key_keeps_only_the_free_block() {
         let (factor, values) = between();
         for factorization in [Factorization::Cholesky, Factorization::Qr] {
-            let full = linearize(
-                factor.as_ref(),
-                &values,
-                &[0, 1],
-                &[4, 7],
-                &[true, true],
-                factorization,
-                origin(),
-                &mut Vec::new(),
-            )
-            .expect("linearised")
-            .expect("free");
-            let partial = linearize(
-                factor.as_ref(),
-                &values,
-                &[0, 1],
-                &[4, 7],
-                &[false, true],
-                factorization,
-                origin(),
-                &mut Vec::new(),
-            )
-            .expect("linearised")
-            .expect("free");
+            let full =
+                linearized(factor.as_ref(), &values, [true, true], factorization).expect("free");
+            let partial =
+                linearized(factor.as_ref(), &values, [false, true], factorization).expect("free");
             assert_eq!(partial.vars, vec![7]);
             assert_eq!(partial.offsets, vec![0]);
             let (partial_info, partial_eta) = information(&partial);
             let (full_info, full_eta) = information(&full);
             assert!((partial_info - full_info.view((3, 3), (3, 3))).norm() < 1e-12);
             assert!((partial_eta - full_eta.rows(3, 3)).norm() < 1e-12);
-            let none = linearize(
-                factor.as_ref(),
-                &values,
-                &[0, 1],
-                &[4, 7],
-                &[false, false],
-                factorization,
-                origin(),
-                &mut Vec::new(),
-            )
-            .expect("linearised");
+            let none = linearized(factor.as_ref(), &values, [false, false], factorization);
             assert!(none.is_none());
         }
     }
@@ -410,30 +381,10 @@ mod tests {
         let mut moved = values.clone();
         moved.insert(VarId::Pose(1), Value::Pose2(Se2::new(1.1, 0.3, 0.2)));
         for (factorization, len) in [(Factorization::Cholesky, 6 * 7), (Factorization::Qr, 3 * 7)] {
-            let mut linear = linearize(
-                factor.as_ref(),
-                &values,
-                &[0, 1],
-                &[4, 7],
-                &[true, true],
-                factorization,
-                origin(),
-                &mut Vec::new(),
-            )
-            .expect("linearised")
-            .expect("free");
-            let afresh = linearize(
-                factor.as_ref(),
-                &moved,
-                &[0, 1],
-                &[4, 7],
-                &[true, true],
-                factorization,
-                origin(),
-                &mut Vec::new(),
-            )
-            .expect("linearised")
-            .expect("free");
+            let mut linear =
+                linearized(factor.as_ref(), &values, [true, true], factorization).expect("free");
+            let afresh =
+                linearized(factor.as_ref(), &moved, [true, true], factorization).expect("free");
             assert_ne!(linear, afresh);
             let mut numbers = vec![7.0];
             let cost = linearize_into(
