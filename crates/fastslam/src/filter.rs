@@ -7,6 +7,7 @@ use crate::models::{SensorModel, StreamMotionModel, motion_model, sensor_model};
 use crate::particle::{Particle, StepContext};
 use crate::path::{Path, distinct_ancestors};
 use crate::resample::{effective_sample_size, normalize_log_weights, resample};
+use crate::view::Sector;
 use diptych_datasets::{
     Estimate, EstimatorError, OnlineEstimator, ParticleState, Sensor, Step, Stream,
 };
@@ -16,6 +17,7 @@ use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use std::cell::OnceCell;
 
 /// FastSLAM 1.0 / 2.0 over the shared models.
 ///
@@ -34,7 +36,7 @@ pub struct FastSlam<M = AnyMotionModel, S = SensorModel> {
     steps_done: usize,
     neff_history: Vec<f64>,
     resamples: usize,
-    posterior: PoseMoments,
+    posterior: Posterior,
     name: String,
 }
 
@@ -48,6 +50,38 @@ const PARTICLES_PER_TASK: usize = 8;
 struct PoseMoments {
     mean: Se2,
     covariance: Matrix3<f64>,
+}
+
+/// The particles' poses and normalised weights of the last step before
+/// its resampling, and their moments, computed when first asked for (a
+/// run that never reads them does not pay for the fixed-point mean).
+#[derive(Clone, Debug)]
+struct Posterior {
+    poses: Vec<Se2>,
+    weights: Vec<f64>,
+    moments: OnceCell<PoseMoments>,
+}
+
+impl Posterior {
+    /// All the weight on `pose` (zero covariance).
+    fn at(pose: Se2) -> Self {
+        Self::weighted(vec![pose], vec![1.0])
+    }
+
+    fn weighted(poses: Vec<Se2>, weights: Vec<f64>) -> Self {
+        Self {
+            poses,
+            weights,
+            moments: OnceCell::new(),
+        }
+    }
+
+    fn moments(&self) -> PoseMoments {
+        *self.moments.get_or_init(|| {
+            let (mean, covariance) = weighted_pose_moments(&self.poses, &self.weights);
+            PoseMoments { mean, covariance }
+        })
+    }
 }
 
 impl FastSlam {
@@ -94,10 +128,7 @@ where
             steps_done: 0,
             neff_history: Vec::new(),
             resamples: 0,
-            posterior: PoseMoments {
-                mean: initial_pose,
-                covariance: Matrix3::zeros(),
-            },
+            posterior: Posterior::at(initial_pose),
             name: name.to_string(),
         };
         filter.restart(initial_pose);
@@ -118,10 +149,7 @@ where
         self.steps_done = 0;
         self.neff_history.clear();
         self.resamples = 0;
-        self.posterior = PoseMoments {
-            mean: initial_pose,
-            covariance: Matrix3::zeros(),
-        };
+        self.posterior = Posterior::at(initial_pose);
     }
 
     /// The configuration.
@@ -196,7 +224,8 @@ where
     /// posterior's (it can be exactly zero). Before the first step: the
     /// initial pose with a zero covariance (the map is anchored to it).
     pub fn mean_pose_and_covariance(&self) -> (Se2, Matrix3<f64>) {
-        (self.posterior.mean, self.posterior.covariance)
+        let moments = self.posterior.moments();
+        (moments.mean, moments.covariance)
     }
 
     /// Processes one step (the body of [`OnlineEstimator::step`]).
@@ -210,7 +239,13 @@ where
             motion: &self.motion,
             measurement: &self.measurement,
             config: &self.config,
-            sensor: &self.sensor,
+            evidence_sector: Sector::new(
+                &self.sensor,
+                self.config
+                    .log_odds
+                    .evidence_range
+                    .unwrap_or(self.sensor.max_range),
+            ),
             increment: shared_increment.then(|| {
                 let (increment, _, covariance) =
                     compound(&self.motion, &Se2::identity(), &step.controls);
@@ -260,8 +295,7 @@ where
     fn reweigh_and_resample(&mut self, step_index: u64) {
         let weights = self.weights();
         let poses: Vec<Se2> = self.particles.iter().map(|p| *p.pose()).collect();
-        let (mean, covariance) = weighted_pose_moments(&poses, &weights);
-        self.posterior = PoseMoments { mean, covariance };
+        self.posterior = Posterior::weighted(poses, weights.clone());
         let neff = effective_sample_size(&weights);
         self.neff_history.push(neff);
         let n = self.particles.len();

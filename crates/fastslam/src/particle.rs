@@ -13,8 +13,8 @@ use crate::config::{AssociationRule, ExclusionSolver, FastSlamConfig, FastSlamVe
 use crate::map::{Landmark, LandmarkMap};
 use crate::models::StreamMotionModel;
 use crate::path::Path;
-use crate::view::SensorView;
-use diptych_datasets::{Observation, Sensor, Step};
+use crate::view::Sector;
+use diptych_datasets::{Observation, Step};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{MeasurementModel, compound};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
@@ -37,7 +37,9 @@ pub(crate) struct StepContext<'a, M, S> {
     pub motion: &'a M,
     pub measurement: &'a S,
     pub config: &'a FastSlamConfig,
-    pub sensor: &'a Sensor,
+    /// The sector within which negative evidence lowers unseen landmarks
+    /// (the sensor's, cut at the evidence range).
+    pub evidence_sector: Sector,
     /// The step's controls compounded from the identity (the increment and
     /// its covariance) when the motion model is pose independent, so that
     /// FastSLAM 2.0 predicts every particle with one composition.
@@ -393,8 +395,7 @@ impl Particle {
         missed: &mut Vec<(u64, Vector2<f64>, f64)>,
     ) {
         let log_odds = &ctx.config.log_odds;
-        let range = log_odds.evidence_range.unwrap_or(ctx.sensor.max_range);
-        let view = SensorView::new(ctx.sensor, pose, range);
+        let view = ctx.evidence_sector.seen_from(pose);
         let (low, high) = view.bounds();
         missed.clear();
         self.map.for_each_in_box(&low, &high, |id, landmark| {

@@ -9,66 +9,99 @@
 use diptych_datasets::Sensor;
 use diptych_geometry::Se2;
 use nalgebra::Vector2;
-use std::f64::consts::{FRAC_PI_2, PI};
+use std::f64::consts::PI;
+
+/// The sensor's sector in its own frame: range interval and field of
+/// view, with the cosine and sine of the half field of view computed once,
+/// so that placing it at a pose ([`Sector::seen_from`]) needs no
+/// trigonometry.
+#[derive(Clone, Copy, Debug)]
+pub struct Sector {
+    min_range: f64,
+    max_range: f64,
+    cos_half_fov: f64,
+    sin_half_fov: f64,
+}
+
+impl Sector {
+    /// The sector of `sensor` cut at `max_range` (at most the sensor's own
+    /// maximum range).
+    pub fn new(sensor: &Sensor, max_range: f64) -> Self {
+        let half_fov = sensor.half_fov.min(PI);
+        Self {
+            min_range: sensor.min_range,
+            max_range: max_range.min(sensor.max_range),
+            cos_half_fov: half_fov.cos(),
+            sin_half_fov: half_fov.sin(),
+        }
+    }
+
+    /// The sector seen from `pose`.
+    pub fn seen_from(&self, pose: &Se2) -> SensorView {
+        SensorView {
+            pose: *pose,
+            sector: *self,
+        }
+    }
+}
 
 /// The sector seen from one pose.
 #[derive(Clone, Copy, Debug)]
 pub struct SensorView {
     pose: Se2,
-    min_range: f64,
-    max_range: f64,
-    half_fov: f64,
-    cos_half_fov: f64,
+    sector: Sector,
 }
 
 impl SensorView {
     /// The view of `sensor` from `pose`, cut at `max_range` (at most the
     /// sensor's own maximum range).
     pub fn new(sensor: &Sensor, pose: &Se2, max_range: f64) -> Self {
-        let half_fov = sensor.half_fov.min(PI);
-        Self {
-            pose: *pose,
-            min_range: sensor.min_range,
-            max_range: max_range.min(sensor.max_range),
-            half_fov,
-            cos_half_fov: half_fov.cos(),
-        }
+        Sector::new(sensor, max_range).seen_from(pose)
     }
 
     /// Whether a world point lies inside the range interval and the field
     /// of view (`|bearing| <= half_fov`, tested as `x_body >= r cos(half_fov)`,
     /// which is equivalent for `half_fov` in `[0, pi]`).
     pub fn contains(&self, point: &Vector2<f64>) -> bool {
+        let s = &self.sector;
         let body = self.pose.inverse_act(point);
         let range_sq = body.norm_squared();
-        let in_range = range_sq >= self.min_range * self.min_range
-            && range_sq <= self.max_range * self.max_range;
-        in_range && body.x >= range_sq.sqrt() * self.cos_half_fov
+        let in_range =
+            range_sq >= s.min_range * s.min_range && range_sq <= s.max_range * s.max_range;
+        in_range && body.x >= range_sq.sqrt() * s.cos_half_fov
     }
 
     /// Corners `(low, high)` of an axis-aligned box holding the whole
-    /// sector: its apex, the two edge ends and every axis direction inside
-    /// the field of view.
+    /// sector: its apex, the two edge ends and the end of every world axis
+    /// direction inside the field of view (an axis `a` is inside when its
+    /// body-frame x component, `a . heading`, is at least `cos(half_fov)`).
+    /// The edge directions are the heading rotated by `+-half_fov`, from the
+    /// pose's rotation and the sector's cosine and sine.
     pub fn bounds(&self) -> (Vector2<f64>, Vector2<f64>) {
+        let s = &self.sector;
         let origin = self.pose.translation;
-        let heading = self.pose.theta();
-        let r = self.max_range.max(0.0);
-        let ray = |angle: f64| origin + Vector2::new(angle.cos(), angle.sin()) * r;
-        let inside = |angle: f64| {
-            let off = (angle - heading + PI).rem_euclid(2.0 * PI) - PI;
-            off.abs() <= self.half_fov
-        };
-        let axes = (0..4).map(|k| k as f64 * FRAC_PI_2).filter(|&a| inside(a));
-        let points = [
-            origin,
-            ray(heading + self.half_fov),
-            ray(heading - self.half_fov),
-        ]
-        .into_iter()
-        .chain(axes.map(ray));
-        points.fold((origin, origin), |(low, high), p| {
-            (low.inf(&p), high.sup(&p))
-        })
+        let (c, sn) = (self.pose.rotation.cos(), self.pose.rotation.sin());
+        let r = s.max_range.max(0.0);
+        let (ch, sh) = (s.cos_half_fov, s.sin_half_fov);
+        let left = Vector2::new(c * ch - sn * sh, sn * ch + c * sh);
+        let right = Vector2::new(c * ch + sn * sh, sn * ch - c * sh);
+        let axes = [
+            (Vector2::new(1.0, 0.0), c),
+            (Vector2::new(0.0, 1.0), sn),
+            (Vector2::new(-1.0, 0.0), -c),
+            (Vector2::new(0.0, -1.0), -sn),
+        ];
+        let inside = axes
+            .into_iter()
+            .filter(|&(_, along_heading)| along_heading >= ch)
+            .map(|(axis, _)| axis);
+        [left, right]
+            .into_iter()
+            .chain(inside)
+            .map(|direction| origin + direction * r)
+            .fold((origin, origin), |(low, high), p| {
+                (low.inf(&p), high.sup(&p))
+            })
     }
 }
 
@@ -79,6 +112,7 @@ mod tests {
     use nalgebra::Matrix2;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+    use std::f64::consts::FRAC_PI_2;
 
     fn sensor(half_fov: f64) -> Sensor {
         Sensor {
