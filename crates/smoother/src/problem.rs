@@ -113,13 +113,6 @@ impl ProblemFactor {
             Self::Keyed(f) => f.cost_from_whitened(whitened),
         }
     }
-    /// The key at `position`, which must be below [`ProblemFactor::num_keys`].
-    fn key_at(&self, position: usize) -> Key {
-        match self {
-            Self::Builtin(f) => Key::Var(f.keys()[position]),
-            Self::Keyed(f) => f.keys()[position],
-        }
-    }
     /// The error of an evaluation that found the variable at `position` of
     /// the wrong type.
     pub(crate) fn wrong_type(&self, origin: FactorRef, position: usize) -> SmootherError {
@@ -232,10 +225,9 @@ impl Problem {
             index: self.factors.len(),
             line,
         };
-        let n = factor.num_keys();
-        let mut slots = Vec::with_capacity(n);
-        for i in 0..n {
-            let key = factor.key_at(i);
+        let keys = factor.keys();
+        let mut slots = Vec::with_capacity(keys.len());
+        for (i, &key) in keys.iter().enumerate() {
             let slot = self
                 .values
                 .slot_of(key)

@@ -292,6 +292,9 @@ impl Isam2Estimator {
         else {
             return Vec::new();
         };
+        if observations.is_empty() {
+            return Vec::new();
+        }
         let pose = view.pose;
         let near: Vec<(u64, Vector2<f64>)> = self
             .landmarks

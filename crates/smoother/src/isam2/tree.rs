@@ -27,7 +27,7 @@ use super::dense::{
 };
 use super::linear_factor::{LinearFactor, LinearForm};
 use super::ordering::constrained_min_degree;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, DVectorView};
 use std::collections::BTreeMap;
 
 /// No clique.
@@ -581,6 +581,28 @@ enum Source<'a> {
     Marginal(&'a Clique),
 }
 
+/// Each variable of `f` with its first column in the factor and its
+/// dimension: `(variable, start, dim)`.
+fn factor_blocks(f: &LinearFactor) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+    f.vars.iter().enumerate().map(|(k, &v)| {
+        let (start, dim) = f.block(k);
+        (v, start, dim)
+    })
+}
+
+/// Each separator variable of `c` with its first column in the clique's
+/// marginal and its dimension: `(variable, start, dim)`.
+fn marginal_blocks<'a>(
+    c: &'a Clique,
+    dims: &'a [usize],
+) -> impl Iterator<Item = (usize, usize, usize)> + 'a {
+    c.separator.iter().scan(0, move |start, &v| {
+        let block = (v, *start, dims[v]);
+        *start += dims[v];
+        Some(block)
+    })
+}
+
 /// Builds the clique of `frontals | separator` from its information
 /// sources with `factorization`; returns it with the regularised frontal
 /// variables. `scratch` is [`NONE`] for every variable on entry and on
@@ -708,20 +730,16 @@ fn eliminate_information(
         match *source {
             Source::Factor(f) => {
                 let (info, eta) = information_form(f);
-                let blocks = f.vars.iter().enumerate().map(|(k, &v)| {
-                    let (start, dim) = f.block(k);
-                    (v, start, dim)
-                });
-                target.add_lower(blocks, info.as_slice(), info.nrows(), eta.as_slice());
+                target.add_lower(
+                    factor_blocks(f),
+                    info.as_slice(),
+                    info.nrows(),
+                    eta.as_slice(),
+                );
             }
             Source::Marginal(c) => {
-                let blocks = c.separator.iter().scan(0, |start, &v| {
-                    let block = (v, *start, dims[v]);
-                    *start += dims[v];
-                    Some(block)
-                });
                 target.add_lower(
-                    blocks,
+                    marginal_blocks(c, dims),
                     c.marginal.as_slice(),
                     c.marginal.nrows(),
                     &c.rhs.as_slice()[c.frontal_dim..],
@@ -792,37 +810,31 @@ fn eliminate_jacobian(
     let rows = source_rows.max(n);
     let mut stacked = DMatrix::<f64>::zeros(rows, n + 1);
     let mut row = 0;
+    let mut stack = |blocks: &mut dyn Iterator<Item = (usize, usize, usize)>,
+                     a: &DMatrix<f64>,
+                     b: DVectorView<'_, f64>| {
+        let height = a.nrows();
+        for (v, start, dim) in blocks {
+            stacked
+                .view_mut((row, position[v]), (height, dim))
+                .copy_from(&a.columns(start, dim));
+        }
+        stacked.view_mut((row, n), (height, 1)).copy_from(&b);
+        row += height;
+    };
     for source in sources {
         match *source {
             Source::Factor(f) => {
                 let (a, b) = jacobian_form(f);
-                let height = a.nrows();
-                for (k, &v) in f.vars.iter().enumerate() {
-                    let (start, dim) = f.block(k);
-                    for c in 0..dim {
-                        stacked
-                            .view_mut((row, position[v] + c), (height, 1))
-                            .copy_from(&a.column(start + c));
-                    }
-                }
-                stacked.view_mut((row, n), (height, 1)).copy_from(b);
-                row += height;
+                stack(&mut factor_blocks(f), a, b.rows(0, b.nrows()));
             }
             Source::Marginal(c) => {
                 let height = c.marginal.nrows();
-                let mut start = 0;
-                for &v in &c.separator {
-                    for k in 0..dims[v] {
-                        stacked
-                            .view_mut((row, position[v] + k), (height, 1))
-                            .copy_from(&c.marginal.column(start + k));
-                    }
-                    start += dims[v];
-                }
-                stacked
-                    .view_mut((row, n), (height, 1))
-                    .copy_from(&c.rhs.rows(c.frontal_dim, height));
-                row += height;
+                stack(
+                    &mut marginal_blocks(c, dims),
+                    &c.marginal,
+                    c.rhs.rows(c.frontal_dim, height),
+                );
             }
         }
     }
