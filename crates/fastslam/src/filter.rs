@@ -295,7 +295,6 @@ where
     fn reweigh_and_resample(&mut self, step_index: u64) {
         let weights = self.weights();
         let poses: Vec<Se2> = self.particles.iter().map(|p| *p.pose()).collect();
-        self.posterior = Posterior::weighted(poses, weights.clone());
         let neff = effective_sample_size(&weights);
         self.neff_history.push(neff);
         let n = self.particles.len();
@@ -327,6 +326,7 @@ where
                 p.set_log_weight(centred);
             }
         }
+        self.posterior = Posterior::weighted(poses, weights);
     }
 }
 
