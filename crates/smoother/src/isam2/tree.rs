@@ -900,8 +900,16 @@ impl Target<'_> {
         let n = self.n;
         let position = self.position;
         self.blocks.clear();
-        self.blocks
-            .extend(blocks.map(|(v, start, dim)| (position[v], start, dim)));
+        for (v, start, dim) in blocks {
+            // Variables adjacent in both the source and the target are
+            // added as one block (longer runs for the inner loops).
+            match self.blocks.last_mut() {
+                Some((to, from, d)) if *to + *d == position[v] && *from + *d == start => {
+                    *d += dim;
+                }
+                _ => self.blocks.push((position[v], start, dim)),
+            }
+        }
         let data = &mut *self.data;
         for (a, &(ja, sa, da)) in self.blocks.iter().enumerate() {
             for (t, e) in self.rhs[ja..ja + da].iter_mut().zip(&eta[sa..sa + da]) {
