@@ -176,7 +176,7 @@ impl Isam2 {
     fn extend(&self, joint: Joint, c: usize, needed: &[usize]) -> Joint {
         let clique = self.tree.clique(c);
         let fd = clique.frontal_dim;
-        let rows_l = clique.conditional.nrows();
+        let rows_l = clique.matrix.nrows();
         let sd = rows_l - fd;
         let mut columns = Vec::new();
         let mut offset = 0;
@@ -187,7 +187,7 @@ impl Isam2 {
             offset += self.dims[v];
         }
         let n = columns.len();
-        let l = clique.conditional.as_slice();
+        let l = clique.matrix.as_slice();
         let mut x = DMatrix::<f64>::zeros(fd, n);
         for (j, &col) in columns.iter().enumerate() {
             let b = &mut x.as_mut_slice()[j * fd..(j + 1) * fd];
@@ -209,7 +209,7 @@ impl Isam2 {
         if sd == 0 {
             cov.view_mut((0, 0), (n, n)).copy_from(&conditional);
         } else {
-            let l_sf = clique.conditional.view((fd, 0), (sd, fd));
+            let l_sf = clique.matrix.view((fd, 0), (sd, fd));
             let gain = (l_sf * &x).transpose();
             let rows = joint.rows_of(&clique.separator, &self.dims);
             let sep_with_all = DMatrix::from_fn(sd, t, |i, j| joint.cov[(rows[i], j)]);

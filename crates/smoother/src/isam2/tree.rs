@@ -11,9 +11,11 @@
 //! [`Factorization::Cholesky`] the marginal information (the Schur
 //! complement on `S`), with [`Factorization::Qr`] its square root
 //! `R_m x_S = d_m` (the rows of the triangular factor below the
-//! conditional). A Cholesky clique matrix is assembled and eliminated in
-//! one workspace reused from clique to clique (so that it stays in cache),
-//! and only the conditional and the marginal are copied out. A QR clique
+//! conditional). Both live in the clique's `(|F| + |S|)`-square matrix:
+//! the conditional in its first `|F|` columns, the marginal in its
+//! trailing `|S| x |S|` block. A Cholesky clique matrix is assembled and
+//! eliminated in the storage it keeps (the storage of removed cliques is
+//! reused), so nothing is copied out. A QR clique
 //! stacks the whitened Jacobian rows of its factors and the square-root
 //! marginals of its children and triangularises them with Householder QR;
 //! its conditional is stored in the same transposed form, so that
@@ -27,7 +29,7 @@ use super::dense::{
 };
 use super::linear_factor::{LinearFactor, LinearForm};
 use super::ordering::constrained_min_degree;
-use nalgebra::{DMatrix, DVector, DVectorView};
+use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
 use std::collections::BTreeMap;
 
 /// No clique.
@@ -42,15 +44,16 @@ pub(crate) struct Clique {
     pub separator: Vec<usize>,
     /// Scalar dimension of the frontal variables.
     pub frontal_dim: usize,
-    /// `[L_FF; L_SF]`: `(|F| + |S|) x |F|`, `L_FF` lower triangular (its
-    /// strict upper triangle is never read and holds no meaningful numbers).
-    pub conditional: DMatrix<f64>,
-    /// The marginal on the separator passed to the parent, `|S| x |S|`
-    /// (empty for a root). Cholesky: the marginal information, of which
-    /// only the lower triangle is meaningful (the strict upper one holds
-    /// stale numbers, never read). QR: the upper-triangular square root
-    /// `R_m` of the marginal information (zero below the diagonal).
-    pub marginal: DMatrix<f64>,
+    /// The eliminated clique matrix, `(|F| + |S|)`-square, column-major.
+    /// Its first `|F|` columns are the conditional `[L_FF; L_SF]`, `L_FF`
+    /// lower triangular; its trailing `|S| x |S|` block is the marginal on
+    /// the separator passed to the parent (empty for a root). Cholesky: the
+    /// marginal information, of which only the lower triangle is
+    /// meaningful. QR: the upper-triangular square root `R_m` of the
+    /// marginal information (zero below the diagonal). The strict upper
+    /// triangle of `L_FF` and the block right of the conditional above the
+    /// marginal hold stale numbers and are never read.
+    pub matrix: DMatrix<f64>,
     /// The eliminated right-hand side: `d` of the conditional in the first
     /// `|F|` entries; after them the marginal information vector
     /// (Cholesky) or the right-hand side `d_m` of `R_m x_S = d_m` (QR).
@@ -61,6 +64,16 @@ pub(crate) struct Clique {
     pub children: Vec<usize>,
     /// The update that built this clique.
     pub generation: u64,
+}
+
+impl Clique {
+    /// The marginal passed to the parent, `|S| x |S|` (see
+    /// [`Clique::matrix`]).
+    pub fn marginal(&self) -> DMatrixView<'_, f64> {
+        let fd = self.frontal_dim;
+        let sd = self.matrix.nrows() - fd;
+        self.matrix.view((fd, fd), (sd, sd))
+    }
 }
 
 /// The cliques, the roots and the clique of every variable.
@@ -77,8 +90,6 @@ pub(crate) struct BayesTree {
     /// Storage of the clique matrices removed by the current update, by
     /// capacity, reused for the cliques it builds.
     buffers: Buffers,
-    /// The clique matrix being eliminated.
-    workspace: Vec<f64>,
     /// Number of live cliques.
     live: usize,
 }
@@ -189,8 +200,7 @@ impl BayesTree {
             self.live -= 1;
         }
         for (_, clique) in removed {
-            self.buffers.give(clique.conditional.data.into());
-            self.buffers.give(clique.marginal.data.into());
+            self.buffers.give(clique.matrix.data.into());
         }
         self.roots.retain(|&r| self.cliques[r].is_some());
         (top_vars, orphans)
@@ -287,7 +297,6 @@ impl BayesTree {
         }
         let mut scratch = std::mem::take(&mut self.scratch);
         let mut buffers = std::mem::take(&mut self.buffers);
-        let mut workspace = std::mem::take(&mut self.workspace);
         let mut regularized = Vec::new();
         for s in (0..symbolic.len()).rev() {
             let sc = &symbolic[s];
@@ -316,7 +325,6 @@ impl BayesTree {
                 factorization,
                 &mut scratch,
                 &mut buffers,
-                &mut workspace,
             );
             regularized.extend(reg);
             clique.parent = sc.parent.map(|p| ids[p]);
@@ -333,7 +341,6 @@ impl BayesTree {
         self.scratch = scratch;
         buffers.clear();
         self.buffers = buffers;
-        self.workspace = workspace;
         Eliminated {
             cliques: symbolic.len(),
             regularized,
@@ -413,13 +420,13 @@ fn solve_conditional(clique: &Clique, separator_delta: &[f64], out: &mut Vec<f64
     out.clear();
     out.extend_from_slice(&clique.rhs.as_slice()[..fd]);
     if !separator_delta.is_empty() {
-        let rows = clique.conditional.nrows();
-        let data = clique.conditional.as_slice();
+        let rows = clique.matrix.nrows();
+        let data = clique.matrix.as_slice();
         for (j, rhs) in out.iter_mut().enumerate() {
             *rhs -= dot(&data[j * rows + fd..(j + 1) * rows], separator_delta);
         }
     }
-    solve_upper_transposed(&clique.conditional, out);
+    solve_upper_transposed(&clique.matrix, out);
 }
 
 impl BayesTree {
@@ -540,11 +547,10 @@ impl Buffers {
         self.0.entry(buffer.capacity()).or_default().push(buffer);
     }
 
-    /// An empty buffer with room for `len` numbers: the smallest spare one
-    /// that holds them or a new one with a quarter more room (a clique
-    /// often grows a little when it is rebuilt). It is filled by extending
-    /// it, so that no number is written twice.
-    fn take(&mut self, len: usize) -> Vec<f64> {
+    /// The smallest spare buffer with room for `len` numbers, as it was
+    /// given, or a new empty one with a quarter more room (a clique often
+    /// grows a little when it is rebuilt).
+    fn spare(&mut self, len: usize) -> Vec<f64> {
         let spare = self
             .0
             .range_mut(len..)
@@ -553,7 +559,7 @@ impl Buffers {
                 let buffer = list.pop();
                 Some((capacity, list.is_empty(), buffer?))
             });
-        let mut buffer = match spare {
+        match spare {
             Some((capacity, emptied, buffer)) => {
                 if emptied {
                     self.0.remove(&capacity);
@@ -561,8 +567,24 @@ impl Buffers {
                 buffer
             }
             None => Vec::with_capacity(len + len / 4),
-        };
+        }
+    }
+
+    /// An empty buffer with room for `len` numbers. It is filled by
+    /// extending it, so that no number is written twice.
+    fn take(&mut self, len: usize) -> Vec<f64> {
+        let mut buffer = self.spare(len);
         buffer.clear();
+        buffer
+    }
+
+    /// A buffer of `len` numbers that keeps what it held where it held
+    /// anything (zeros elsewhere), for storage whose every entry that is
+    /// read is written first.
+    fn take_stale(&mut self, len: usize) -> Vec<f64> {
+        let mut buffer = self.spare(len);
+        buffer.truncate(len);
+        buffer.resize(len, 0.0);
         buffer
     }
 
@@ -606,8 +628,7 @@ fn marginal_blocks<'a>(
 /// Builds the clique of `frontals | separator` from its information
 /// sources with `factorization`; returns it with the regularised frontal
 /// variables. `scratch` is [`NONE`] for every variable on entry and on
-/// return; a Cholesky clique matrix is eliminated in `workspace`, and the
-/// conditional and the marginal are copied into `buffers`.
+/// return; the clique matrix is built in storage from `buffers`.
 #[allow(clippy::too_many_arguments)]
 fn eliminate_clique(
     frontals: Vec<usize>,
@@ -617,7 +638,6 @@ fn eliminate_clique(
     factorization: Factorization,
     scratch: &mut [usize],
     buffers: &mut Buffers,
-    workspace: &mut Vec<f64>,
 ) -> (Clique, Vec<usize>) {
     let mut n = 0;
     for &v in frontals.iter().chain(&separator) {
@@ -626,9 +646,7 @@ fn eliminate_clique(
     }
     let fd: usize = frontals.iter().map(|&v| dims[v]).sum();
     let eliminated = match factorization {
-        Factorization::Cholesky => {
-            eliminate_information(n, fd, sources, dims, scratch, buffers, workspace)
-        }
+        Factorization::Cholesky => eliminate_information(n, fd, sources, dims, scratch, buffers),
         Factorization::Qr => eliminate_jacobian(n, fd, sources, dims, scratch, buffers),
     };
     for &v in frontals.iter().chain(&separator) {
@@ -649,13 +667,11 @@ fn eliminate_clique(
             start = end;
         }
     }
-    let sd = n - fd;
     let clique = Clique {
         frontals,
         separator,
         frontal_dim: fd,
-        conditional: DMatrix::from_vec(n, fd, eliminated.conditional),
-        marginal: DMatrix::from_vec(sd, sd, eliminated.marginal),
+        matrix: DMatrix::from_vec(n, n, eliminated.matrix),
         rhs: eliminated.rhs,
         parent: None,
         children: Vec::new(),
@@ -667,10 +683,10 @@ fn eliminate_clique(
 /// The numbers of an eliminated clique of `n` scalar variables, `f` of
 /// them frontal.
 struct EliminatedClique {
-    /// `[R^T; S^T]`, column-major `n x f`.
-    conditional: Vec<f64>,
-    /// The marginal on the separator, column-major `(n - f) x (n - f)`.
-    marginal: Vec<f64>,
+    /// Column-major `n x n`: `[R^T; S^T]` in the first `f` columns, the
+    /// marginal on the separator in the trailing block (see
+    /// [`Clique::matrix`]).
+    matrix: Vec<f64>,
     /// `d`, then the marginal's vector.
     rhs: DVector<f64>,
     /// Frontal columns whose pivot was regularised.
@@ -700,9 +716,11 @@ fn jacobian_form(f: &LinearFactor) -> (&DMatrix<f64>, &DVector<f64>) {
 }
 
 /// Cholesky elimination: scatters the sources' information into the lower
-/// triangle of the `n x n` clique matrix (in `workspace`), eliminates the
-/// first `fd` columns by partial Cholesky and copies out the conditional
-/// and the Schur complement. `position[v]` is the first row of variable `v`.
+/// triangle of the `n x n` clique matrix (in storage from `buffers`, whose
+/// strict upper triangle keeps whatever it held), eliminates the first
+/// `fd` columns by partial Cholesky, which leaves the conditional in them
+/// and the Schur complement in the trailing block. `position[v]` is the
+/// first row of variable `v`.
 fn eliminate_information(
     n: usize,
     fd: usize,
@@ -710,14 +728,12 @@ fn eliminate_information(
     dims: &[usize],
     position: &[usize],
     buffers: &mut Buffers,
-    workspace: &mut Vec<f64>,
 ) -> EliminatedClique {
-    let sd = n - fd;
-    workspace.resize(n * n, 0.0);
+    let mut storage = buffers.take_stale(n * n);
     for j in 0..n {
-        workspace[j * n + j..(j + 1) * n].fill(0.0);
+        storage[j * n + j..(j + 1) * n].fill(0.0);
     }
-    let mut matrix = DMatrix::from_vec(n, n, std::mem::take(workspace));
+    let mut matrix = DMatrix::from_vec(n, n, storage);
     let mut rhs = DVector::<f64>::zeros(n);
     let mut target = Target {
         data: matrix.as_mut_slice(),
@@ -738,43 +754,19 @@ fn eliminate_information(
                 );
             }
             Source::Marginal(c) => {
+                let (fd, rows) = (c.frontal_dim, c.matrix.nrows());
                 target.add_lower(
                     marginal_blocks(c, dims),
-                    c.marginal.as_slice(),
-                    c.marginal.nrows(),
-                    &c.rhs.as_slice()[c.frontal_dim..],
+                    &c.matrix.as_slice()[fd * rows + fd..],
+                    rows,
+                    &c.rhs.as_slice()[fd..],
                 );
             }
         }
     }
     let regularized = partial_cholesky(&mut matrix, &mut rhs, fd);
-    let marginal = if sd == 0 {
-        Vec::new()
-    } else {
-        // Whole columns: the strict upper triangle is stale (never read).
-        let eliminated = matrix.as_slice();
-        let mut marginal = buffers.take(sd * sd);
-        for j in 0..sd {
-            let column = (fd + j) * n;
-            marginal.extend_from_slice(&eliminated[column + fd..column + n]);
-        }
-        marginal
-    };
-    let conditional = if sd == 0 {
-        // A root: the whole eliminated matrix is the conditional, so it
-        // is kept and the workspace is replaced by spare storage (often
-        // the previous root's).
-        *workspace = buffers.take(n * n);
-        matrix.data.into()
-    } else {
-        let mut conditional = buffers.take(n * fd);
-        conditional.extend_from_slice(&matrix.as_slice()[..n * fd]);
-        *workspace = matrix.data.into();
-        conditional
-    };
     EliminatedClique {
-        conditional,
-        marginal,
+        matrix: matrix.data.into(),
         rhs,
         regularized,
     }
@@ -798,12 +790,11 @@ fn eliminate_jacobian(
     position: &[usize],
     buffers: &mut Buffers,
 ) -> EliminatedClique {
-    let sd = n - fd;
     let source_rows: usize = sources
         .iter()
         .map(|source| match *source {
             Source::Factor(f) => jacobian_form(f).0.nrows(),
-            Source::Marginal(c) => c.marginal.nrows(),
+            Source::Marginal(c) => c.matrix.nrows() - c.frontal_dim,
         })
         .sum();
     // At least `n` rows, so that the triangle has a row for every column.
@@ -811,7 +802,7 @@ fn eliminate_jacobian(
     let mut stacked = DMatrix::<f64>::zeros(rows, n + 1);
     let mut row = 0;
     let mut stack = |blocks: &mut dyn Iterator<Item = (usize, usize, usize)>,
-                     a: &DMatrix<f64>,
+                     a: DMatrixView<'_, f64>,
                      b: DVectorView<'_, f64>| {
         let height = a.nrows();
         for (v, start, dim) in blocks {
@@ -826,13 +817,18 @@ fn eliminate_jacobian(
         match *source {
             Source::Factor(f) => {
                 let (a, b) = jacobian_form(f);
-                stack(&mut factor_blocks(f), a, b.rows(0, b.nrows()));
+                stack(
+                    &mut factor_blocks(f),
+                    a.columns(0, a.ncols()),
+                    b.rows(0, b.nrows()),
+                );
             }
             Source::Marginal(c) => {
-                let height = c.marginal.nrows();
+                let marginal = c.marginal();
+                let height = marginal.nrows();
                 stack(
                     &mut marginal_blocks(c, dims),
-                    &c.marginal,
+                    marginal,
                     c.rhs.rows(c.frontal_dim, height),
                 );
             }
@@ -856,17 +852,16 @@ fn eliminate_jacobian(
             triangle.row_mut(i).neg_mut();
         }
     }
-    let mut conditional = buffers.take(n * fd);
-    for j in 0..fd {
-        conditional.extend((0..n).map(|i| triangle[(j, i)]));
-    }
-    let mut marginal = buffers.take(sd * sd);
-    for j in 0..sd {
-        marginal.extend((0..sd).map(|i| triangle[(fd + i, fd + j)]));
+    let mut matrix = buffers.take(n * n);
+    for j in 0..n {
+        matrix.extend((0..n).map(|i| match (j < fd, i >= fd) {
+            (true, _) => triangle[(j, i)],
+            (false, true) => triangle[(i, j)],
+            (false, false) => 0.0,
+        }));
     }
     EliminatedClique {
-        conditional,
-        marginal,
+        matrix,
         rhs: DVector::from_fn(n, |i, _| triangle[(i, n)]),
         regularized,
     }
@@ -1025,7 +1020,6 @@ mod tests {
             factorization,
             &mut [NONE; 3],
             &mut Buffers::default(),
-            &mut Vec::new(),
         )
     }
 
@@ -1037,18 +1031,14 @@ mod tests {
         assert_eq!(qr_regularized, vec![1]);
         let fd = 6;
         let lower = |c: &Clique| {
-            DMatrix::from_fn(
-                8,
-                fd,
-                |i, j| if i >= j { c.conditional[(i, j)] } else { 0.0 },
-            )
+            DMatrix::from_fn(8, fd, |i, j| if i >= j { c.matrix[(i, j)] } else { 0.0 })
         };
         assert!((lower(&cholesky) - lower(&qr)).norm() < 1e-10);
         assert!((cholesky.rhs.rows(0, fd) - qr.rhs.rows(0, fd)).norm() < 1e-10);
-        let info = cholesky.marginal.lower_triangle()
-            + cholesky.marginal.lower_triangle().transpose()
-            - DMatrix::from_diagonal(&cholesky.marginal.diagonal());
-        let root = qr.marginal.clone();
+        let marginal = cholesky.marginal();
+        let info = marginal.lower_triangle() + marginal.lower_triangle().transpose()
+            - DMatrix::from_diagonal(&marginal.diagonal());
+        let root = qr.marginal().clone_owned();
         assert_eq!(root[(1, 0)], 0.0, "upper triangular");
         assert!((root.tr_mul(&root) - info).norm() < 1e-10);
         let eta = root.tr_mul(&qr.rhs.rows(fd, 2));
