@@ -144,50 +144,71 @@ fn eliminate_panel(
 
 /// Subtracts `P P^T` from the lower triangle of the trailing block (rows
 /// and columns `b..n`) of the column-major `n x n` matrix `data`, where `P`
-/// is the block of rows `b..n` and columns `a..b`. Each trailing column is
-/// updated by eight panel columns at a time (then four, two, one), so that
-/// it is loaded and stored once per eight.
+/// is the block of rows `b..n` and columns `a..b`. Trailing columns are
+/// updated in pairs, by four panel columns at a time (then two, one), so
+/// that each panel number loaded serves both columns of the pair.
 #[inline(always)]
 fn subtract_panel_outer_product(data: &mut [f64], n: usize, a: usize, b: usize) {
-    for j in b..n {
+    let mut j = b;
+    while j < n {
         let (head, tail) = data.split_at_mut(j * n);
-        let target = &mut tail[j..n];
-        let len = n - j;
-        let column = |p: usize| &head[p * n + j..p * n + j + len];
         let mut p = a;
-        while p + 8 <= b {
-            let c: [&[f64]; 8] = std::array::from_fn(|k| column(p + k));
-            let l: [f64; 8] = std::array::from_fn(|k| c[k][0]);
-            for i in 0..len {
-                let lower = l[0] * c[0][i] + l[1] * c[1][i] + l[2] * c[2][i] + l[3] * c[3][i];
-                let upper = l[4] * c[4][i] + l[5] * c[5][i] + l[6] * c[6][i] + l[7] * c[7][i];
-                target[i] -= lower + upper;
+        if j + 1 < n {
+            let (first, rest) = tail.split_at_mut(n);
+            let second = &mut rest[..n];
+            while p + 4 <= b {
+                subtract_from_pair::<4>(first, second, head, n, j, p);
+                p += 4;
             }
-            p += 8;
-        }
-        while p + 4 <= b {
-            let (c0, c1, c2, c3) = (column(p), column(p + 1), column(p + 2), column(p + 3));
-            let (l0, l1, l2, l3) = (c0[0], c1[0], c2[0], c3[0]);
-            for i in 0..len {
-                target[i] -= l0 * c0[i] + l1 * c1[i] + l2 * c2[i] + l3 * c3[i];
+            if p + 2 <= b {
+                subtract_from_pair::<2>(first, second, head, n, j, p);
+                p += 2;
             }
-            p += 4;
-        }
-        if p + 2 <= b {
-            let (c0, c1) = (column(p), column(p + 1));
-            let (l0, l1) = (c0[0], c1[0]);
-            for i in 0..len {
-                target[i] -= l0 * c0[i] + l1 * c1[i];
+            if p < b {
+                subtract_from_pair::<1>(first, second, head, n, j, p);
             }
-            p += 2;
-        }
-        if p < b {
-            let c = column(p);
-            let l = c[0];
-            for (t, x) in target.iter_mut().zip(c) {
-                *t -= l * x;
+        } else {
+            for p in a..b {
+                let c = &head[p * n + j..(p + 1) * n];
+                let l = c[0];
+                for (t, x) in tail[j..n].iter_mut().zip(c) {
+                    *t -= l * x;
+                }
             }
         }
+        j += 2;
+    }
+}
+
+/// Subtracts the outer products of the `W` panel columns `p..p + W` (in
+/// `head`, the columns before `j` of the column-major `n`-row matrix) from
+/// the lower triangles of columns `j` (`first`) and `j + 1` (`second`):
+/// `first[i] -= sum_k P[j, k] P[i, k]` for rows `i >= j`, and likewise
+/// with row `j + 1` for `second`.
+#[inline(always)]
+fn subtract_from_pair<const W: usize>(
+    first: &mut [f64],
+    second: &mut [f64],
+    head: &[f64],
+    n: usize,
+    j: usize,
+    p: usize,
+) {
+    let c: [&[f64]; W] = std::array::from_fn(|k| &head[(p + k) * n + j..(p + k + 1) * n]);
+    let l0: [f64; W] = std::array::from_fn(|k| c[k][0]);
+    let l1: [f64; W] = std::array::from_fn(|k| c[k][1]);
+    first[j] -= (0..W).map(|k| l0[k] * c[k][0]).sum::<f64>();
+    let below: [&[f64]; W] = std::array::from_fn(|k| &c[k][1..]);
+    let rows = n - j - 1;
+    for (i, (t0, t1)) in first[j + 1..]
+        .iter_mut()
+        .zip(&mut second[j + 1..])
+        .enumerate()
+        .take(rows)
+    {
+        let x: [f64; W] = std::array::from_fn(|k| below[k][i]);
+        *t0 -= (0..W).map(|k| l0[k] * x[k]).sum::<f64>();
+        *t1 -= (0..W).map(|k| l1[k] * x[k]).sum::<f64>();
     }
 }
 
