@@ -160,11 +160,9 @@ pub struct IncrementalArgs {
     /// Check for relinearisation every this many updates.
     #[arg(long, default_value_t = 10)]
     pub relinearize_skip: usize,
-    /// Clique factorisation: `cholesky` (of the information matrix; the
-    /// fastest) or `qr` (Householder QR of the whitened Jacobian rows;
-    /// slower, more accurate on ill-conditioned graphs).
-    #[arg(long, default_value = "cholesky", value_parser = ["cholesky", "qr"])]
-    pub factorization: String,
+    /// Clique factorisation.
+    #[arg(long, value_enum, default_value_t = FactorizationChoice::Cholesky)]
+    pub factorization: FactorizationChoice,
     /// Full relinearisations (Gauss-Newton iterations of the whole tree)
     /// after the last step; their cost is reported as `relinearized_cost`.
     #[arg(long, default_value_t = 0)]
@@ -226,6 +224,16 @@ pub enum LinearSolverChoice {
     Qr,
     /// Dense Cholesky (small problems).
     Dense,
+}
+
+/// Factorisation of iSAM2's cliques.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FactorizationChoice {
+    /// Cholesky of the information matrix (the fastest).
+    Cholesky,
+    /// Householder QR of the whitened Jacobian rows (slower, more accurate
+    /// on ill-conditioned graphs).
+    Qr,
 }
 
 /// Initial values for the batch solver.

@@ -2,7 +2,7 @@
 //! order, or over a step stream through the online estimator interface.
 
 use crate::CliError;
-use crate::args::IncrementalArgs;
+use crate::args::{FactorizationChoice, IncrementalArgs};
 use crate::load::{load, source_options};
 use crate::output::{planar_trajectory, print_json, progress_bar};
 use diptych_datasets::format::write_atomically;
@@ -45,14 +45,9 @@ fn params(args: &IncrementalArgs) -> Result<Isam2Params, CliError> {
     if args.relinearize_skip == 0 {
         return Err(CliError::msg("--relinearize-skip must be at least 1"));
     }
-    let factorization = match args.factorization.as_str() {
-        "cholesky" => Factorization::Cholesky,
-        "qr" => Factorization::Qr,
-        other => {
-            return Err(CliError::msg(format!(
-                "--factorization must be cholesky or qr, not {other}"
-            )));
-        }
+    let factorization = match args.factorization {
+        FactorizationChoice::Cholesky => Factorization::Cholesky,
+        FactorizationChoice::Qr => Factorization::Qr,
     };
     Ok(Isam2Params {
         relinearize_threshold: RelinearizeThreshold::Uniform(args.relinearize_threshold),
