@@ -397,6 +397,7 @@ impl Isam2 {
         };
         let is_free = |v: usize| v >= n || !self.fixed[v];
         let mut scratch = Vec::new();
+        let mut free = Vec::new();
         let mut new_vars_of_factors = Vec::with_capacity(new_factors.len());
         let mut new_linear = Vec::with_capacity(new_factors.len());
         for (i, factor) in new_factors.iter().enumerate() {
@@ -419,7 +420,8 @@ impl Isam2 {
                     var: factor.keys()[k],
                 });
             }
-            let free: Vec<bool> = vars.iter().map(|&v| is_free(v)).collect();
+            free.clear();
+            free.extend(vars.iter().map(|&v| is_free(v)));
             new_linear.push(linearize(
                 factor.as_ref(),
                 &point,
@@ -444,7 +446,6 @@ impl Isam2 {
         };
         if let Some(theta) = &theta {
             let mut seen = vec![false; self.factors.len()];
-            let mut free = Vec::new();
             for &v in &relinearized {
                 for &f in &self.var_factors[v] {
                     if seen[f] || remove.contains(&f) {

@@ -88,13 +88,14 @@ impl LinearFactor {
             LinearForm::Jacobian { a, b } => {
                 let rows = a.nrows();
                 let data = a.as_slice();
-                let mut residual: Vec<f64> = b.iter().map(|v| -v).collect();
+                dx.extend(b.iter().map(|v| -v));
+                let (dx, residual) = dx.split_at_mut(n);
                 for (c, &x) in dx.iter().enumerate() {
                     for (r, &a_rc) in residual.iter_mut().zip(&data[c * rows..(c + 1) * rows]) {
                         *r += a_rc * x;
                     }
                 }
-                self.cost + 0.5 * (dot(&residual, &residual) - dot(b.as_slice(), b.as_slice()))
+                self.cost + 0.5 * (dot(residual, residual) - dot(b.as_slice(), b.as_slice()))
             }
         }
     }
@@ -309,14 +310,21 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_model_cost_is_the_squared_linearised_residual() {
-        let (factor, values) = between();
+    /// The whitened residual (3) and Jacobian (3 x 6, column-major) of the
+    /// two-key `factor` at `values`, its keys in slots 0 and 1.
+    fn whitened(factor: &dyn GraphFactor, values: &Values) -> (Vec<f64>, Vec<f64>) {
         let mut residual = vec![0.0; 3];
         let mut jacobian = vec![0.0; 18];
         factor
-            .linearize(&values, &[0, 1], &mut residual, &mut jacobian)
+            .linearize(values, &[0, 1], &mut residual, &mut jacobian)
             .expect("typed");
+        (residual, jacobian)
+    }
+
+    #[test]
+    fn the_model_cost_is_the_squared_linearised_residual() {
+        let (factor, values) = between();
+        let (residual, jacobian) = whitened(factor.as_ref(), &values);
         let j = DMatrix::from_column_slice(3, 6, &jacobian);
         let r = DVector::from_column_slice(&residual);
         let mut delta = vec![0.0; 8 * 3];
@@ -340,11 +348,7 @@ mod tests {
     #[test]
     fn the_jacobian_form_keeps_the_whitened_rows() {
         let (factor, values) = between();
-        let mut residual = vec![0.0; 3];
-        let mut jacobian = vec![0.0; 18];
-        factor
-            .linearize(&values, &[0, 1], &mut residual, &mut jacobian)
-            .expect("typed");
+        let (residual, jacobian) = whitened(factor.as_ref(), &values);
         let linear =
             linearized(factor.as_ref(), &values, [false, true], Factorization::Qr).expect("free");
         let LinearForm::Jacobian { a, b } = &linear.form else {
