@@ -3,7 +3,7 @@
 //!
 //! Run with `cargo run --example custom_factor`.
 
-use diptych::datasets::{Value, VarId};
+use diptych::core::{Value, VarId};
 use diptych::geometry::Se2;
 use diptych::models::{Gaussian, wrap_angle};
 use diptych::smoother::factors::{Between, PosePrior};

@@ -4,7 +4,7 @@
 //!
 //! Run with `cargo run --release --example custom_variable`.
 
-use diptych::datasets::Value;
+use diptych::core::Value;
 use diptych::geometry::{LieGroup, Se2, So2};
 use diptych::models::{Gaussian, wrap_angle};
 use diptych::smoother::factors::{Between, PosePrior};

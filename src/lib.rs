@@ -5,6 +5,7 @@
 //! they fit together.
 
 pub use diptych_certify as certify;
+pub use diptych_core as core;
 pub use diptych_datasets as datasets;
 pub use diptych_ekf as ekf;
 pub use diptych_eval as eval;

@@ -3,9 +3,9 @@
 //! ones, and on MRCLAM (a camera that detects a landmark in view on a
 //! quarter to a half of its frames) it no longer deletes real landmarks.
 
+use diptych::core::{OnlineEstimator, Stream};
 use diptych::datasets::simulator::{SimConfig, simulate};
 use diptych::datasets::stream_embedded::embedded_stream;
-use diptych::datasets::{OnlineEstimator, Stream};
 use diptych::eval::{AlignmentMode, ate_se2, map_error, pair_with_truth};
 use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, run};
 use std::collections::BTreeMap;

@@ -6,8 +6,8 @@
 //! `summary.json` for both.
 
 use crate::{AnyResult, COLOURS, Options, create_dir, describe, millis, register_font, stats_json};
-use diptych::datasets::graph_ops::{factor_variables, initialise_by_chaining};
-use diptych::datasets::{PoseGraph, Value, VarId};
+use diptych::core::graph_ops::{factor_variables, initialise_by_chaining};
+use diptych::core::{PoseGraph, Value, VarId};
 use diptych::smoother::isam2::{Isam2Params, ReplayOptions, ReplayStep, replay_graph_with};
 use diptych::smoother::{Problem, SolverOptions, optimize};
 use plotters::prelude::*;

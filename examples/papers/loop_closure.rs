@@ -6,7 +6,7 @@
 //! Writes `loop-closure/{results.json,loop_closure.svg,loop_closure.png}`.
 
 use crate::{AnyResult, Options, SEED, create_dir, describe};
-use diptych::datasets::{OnlineEstimator, Stream};
+use diptych::core::{OnlineEstimator, Stream};
 use diptych::eval::estimators::{EstimatorSettings, online_estimator};
 use diptych::eval::{
     AssociationMode, CompareConfig, EstimatorKind, Progress, StreamSource, chi2_quantile, compare,

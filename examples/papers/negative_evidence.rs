@@ -13,8 +13,8 @@ use crate::odometry_noise::{
     PARK_BLOCK, median, parallel_map, park_world, prefix, tick_label, victoria_park,
 };
 use crate::{AnyResult, COLOURS, Options, SEED, create_dir, register_font, stats_json};
+use diptych::core::{OnlineEstimator, Stream};
 use diptych::datasets::simulator::simulate;
-use diptych::datasets::{OnlineEstimator, Stream};
 use diptych::eval::{AlignmentMode, ate_se2, map_error, pair_with_truth};
 use diptych::fastslam::{
     AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, run as run_filter,

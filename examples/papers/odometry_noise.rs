@@ -21,8 +21,8 @@
 //!   noise, the total is `s` times it, as assumed.
 
 use crate::{AnyResult, COLOURS, Options, SEED, create_dir, describe, register_font, stats_json};
+use diptych::core::{Sensor, SensorKind, Stream, StreamMotion};
 use diptych::datasets::simulator::{ControlKind, LandmarkField, Route, SimConfig, SimWorld};
-use diptych::datasets::{Sensor, SensorKind, Stream, StreamMotion};
 use diptych::eval::source::perturbed;
 use diptych::eval::{
     AssociationMode, CompareConfig, ComparisonResult, EstimatorKind, Progress, StreamSource,

@@ -35,8 +35,8 @@
 //! preconditioner factor `Q`-based matrices without forming `Q`.
 
 use crate::error::CertifyError;
-use diptych_datasets::graph_ops::{connected_components, factor_type_name};
-use diptych_datasets::{FactorKind, PoseGraph, Value, VarId};
+use diptych_core::graph_ops::{connected_components, factor_type_name};
+use diptych_core::{FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{Se2, Se3, So2, So3};
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::matmul::sparse_dense_matmul;

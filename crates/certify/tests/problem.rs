@@ -9,7 +9,7 @@ use diptych_certify::rtr::riemannian_gradient;
 use diptych_certify::stiefel::{lambda_blocks, orthonormalise_rows, project, retract};
 use diptych_certify::verify::{certificate_product, min_eigenpair, shifted_certificate_factors};
 use diptych_certify::{CertifyError, Problem, random_rotations};
-use diptych_datasets::{Factor, FactorKind, PoseGraph, Value, VarId};
+use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{Se2, Se3};
 use faer::Mat;
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector3};

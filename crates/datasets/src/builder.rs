@@ -5,9 +5,9 @@
 
 use crate::error::{DatasetError, ParseError};
 use crate::format::Warning;
-use crate::graph::{Factor, FactorKind, PoseGraph, Value, VarId};
-use crate::graph_ops::initialise_by_chaining;
 use crate::lines::{Line, information_error, is_information, repair_information};
+use diptych_core::graph::{Factor, FactorKind, PoseGraph, Value, VarId};
+use diptych_core::graph_ops::initialise_by_chaining;
 use nalgebra::SMatrix;
 use std::collections::HashMap;
 use std::path::Path;

@@ -8,8 +8,8 @@
 
 use crate::error::DatasetError;
 use crate::format::{Format, ReadOptions, Warning, read_graph_str};
-use crate::graph::PoseGraph;
 use crate::stream_embedded::EMBEDDED_STREAMS;
+use diptych_core::graph::PoseGraph;
 use serde::Serialize;
 use std::sync::LazyLock;
 

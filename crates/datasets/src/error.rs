@@ -50,3 +50,12 @@ pub enum DatasetError {
         message: String,
     },
 }
+
+impl From<diptych_core::InvalidData> for DatasetError {
+    fn from(e: diptych_core::InvalidData) -> Self {
+        Self::Invalid {
+            file: PathBuf::from(e.name),
+            message: e.message,
+        }
+    }
+}

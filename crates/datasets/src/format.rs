@@ -13,10 +13,10 @@
 //! or nothing: it writes a temporary file next to the target and renames it.
 
 use crate::error::DatasetError;
-use crate::graph::PoseGraph;
 pub use crate::lines::INFORMATION_REPAIR_FLOOR;
 use crate::lines::{decode, records};
 use crate::{g2o, isam, toro, tum};
+use diptych_core::graph::PoseGraph;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::io::Write;

@@ -17,13 +17,13 @@
 //! - `FIX id...`: the vertices are held fixed ([`PoseGraph::fixed`]).
 //!
 //! Files without vertex lines (as SE-Sync's) get an initial guess from
-//! [`initialise_by_chaining`](crate::graph_ops::initialise_by_chaining).
+//! [`initialise_by_chaining`](diptych_core::graph_ops::initialise_by_chaining).
 
 use crate::builder::{Builder, IdSpace, ValueType};
 use crate::error::{DatasetError, ParseError};
 use crate::format::{ReadOptions, Se3InfoConvention, Warning, push_numbers};
-use crate::graph::{FactorKind, PoseGraph, Value, VarId};
 use crate::lines::{Line, records, rotation_from_xyzw, symmetric_from_upper, upper_entries};
+use diptych_core::graph::{FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{Se2, Se3};
 use nalgebra::{Matrix6, Vector2, Vector3};
 use std::collections::{BTreeMap, BTreeSet};
@@ -286,7 +286,7 @@ fn fix(b: &mut Builder<'_>, line: &mut Line<'_>) -> Result<(), ParseError> {
 /// id spaces, as iSAM files do, while g2o has one): then every landmark,
 /// in increasing id order, is renumbered from the largest pose id plus 1.
 pub fn file_ids(graph: &PoseGraph) -> BTreeMap<VarId, u64> {
-    let vars = crate::graph_ops::variables(graph);
+    let vars = diptych_core::graph_ops::variables(graph);
     let pose_ids: BTreeSet<u64> = vars
         .iter()
         .filter_map(|v| {
@@ -398,7 +398,7 @@ fn write_factor(
     ids: &BTreeMap<VarId, u64>,
     convention: Se3InfoConvention,
 ) -> Result<(), DatasetError> {
-    let (a, b) = crate::graph_ops::factor_variables(kind);
+    let (a, b) = diptych_core::graph_ops::factor_variables(kind);
     let ia = ids[&a];
     let ib = b.map(|v| ids[&v]).unwrap_or(0);
     match kind {
@@ -430,7 +430,7 @@ fn write_factor(
         | FactorKind::RangeBearing2 { .. } => {
             return Err(unsupported(format!(
                 "a {} factor has no g2o form here",
-                crate::graph_ops::factor_type_name(kind)
+                diptych_core::graph_ops::factor_type_name(kind)
             )));
         }
     }

@@ -3,7 +3,7 @@
 //!
 //! Lines are `NAME id1 id2 measurement... noise...`; there are no vertex
 //! lines, so every variable gets its initial value from
-//! [`initialise_by_chaining`](crate::graph_ops::initialise_by_chaining).
+//! [`initialise_by_chaining`](diptych_core::graph_ops::initialise_by_chaining).
 //! Poses and landmarks have separate id spaces (pose 3 and landmark 3 are
 //! different variables). iSAM's loader also adds a prior on the first
 //! pose; no such factor is added here (the gauge is the solver's choice).
@@ -41,11 +41,11 @@
 use crate::builder::{Builder, IdSpace, ValueType};
 use crate::error::{DatasetError, ParseError};
 use crate::format::{ReadOptions, Warning};
-use crate::graph::{FactorKind, PoseGraph, VarId};
 use crate::lines::{
     Line, check_information, information_from_covariance, records, symmetric_from_upper,
     triangular_from_upper,
 };
+use diptych_core::graph::{FactorKind, PoseGraph, VarId};
 use diptych_geometry::{LieGroup, Se2, Se3, So3};
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector2, Vector3};
 use std::path::Path;

@@ -26,8 +26,10 @@
 //!   landmark positions, and the associations.
 
 use crate::error::{DatasetError, ParseError};
-use crate::stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};
 use crate::stream_parse::{PiecewiseCursor, Record, check_time_order, file_in, whitespace_records};
+use diptych_core::stream::{
+    GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion,
+};
 use diptych_geometry::Se2;
 use diptych_models::{Control, wrap_angle};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};

@@ -34,7 +34,9 @@
 //! from their own [`ChaCha8Rng`] stream of [`SimConfig::seed`], so changing
 //! the motion noise does not move the landmarks.
 
-use crate::stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};
+use diptych_core::stream::{
+    GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion,
+};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::motion::{VelocityControl, VelocityModel};
 use diptych_models::{Control, MotionModel, wrap_angle};

@@ -5,11 +5,15 @@
 //! Formats are detected from the content; `format` overrides detection.
 
 use crate::error::DatasetError;
-use crate::format::{Format, ReadOptions, Warning, read_graph, read_graph_str};
-use crate::graph::PoseGraph;
+#[cfg(feature = "embedded")]
+use crate::format::read_graph_str;
+use crate::format::{Format, ReadOptions, Warning, read_graph};
 use crate::simulator::{SimConfig, SimWorld, simulate};
-use crate::stream::Stream;
-use crate::{embedded, mrclam, stream_embedded, stream_io, victoria};
+#[cfg(feature = "embedded")]
+use crate::{embedded, stream_embedded};
+use crate::{mrclam, stream_io, victoria};
+use diptych_core::graph::PoseGraph;
+use diptych_core::stream::Stream;
 use std::path::{Path, PathBuf};
 
 /// How to read a dataset.
@@ -74,11 +78,13 @@ pub struct Loaded {
 
 impl Loaded {
     /// The dataset as a pose graph: a graph as it is, a stream through
-    /// [`crate::stream_graph::stream_to_pose_graph`] (known associations only).
+    /// [`diptych_core::stream_graph::stream_to_pose_graph`] (known associations only).
     pub fn to_graph(&self) -> Result<PoseGraph, DatasetError> {
         match &self.dataset {
             Dataset::Graph { graph, .. } => Ok(graph.clone()),
-            Dataset::Stream(stream) => crate::stream_graph::stream_to_pose_graph(stream),
+            Dataset::Stream(stream) => {
+                Ok(diptych_core::stream_graph::stream_to_pose_graph(stream)?)
+            }
         }
     }
 
@@ -239,6 +245,18 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>, DatasetError> {
     })
 }
 
+#[cfg(not(feature = "embedded"))]
+fn embedded_dataset(
+    name: &str,
+    _options: &SourceOptions,
+) -> Result<(&'static str, Dataset), DatasetError> {
+    Err(DatasetError::Unrecognised(format!(
+        "'{name}' is neither a file, a directory nor sim:<world>; this build of \
+         diptych-datasets has no embedded datasets (cargo feature `embedded`)"
+    )))
+}
+
+#[cfg(feature = "embedded")]
 fn embedded_dataset(
     name: &str,
     options: &SourceOptions,

@@ -5,8 +5,8 @@
 
 use crate::error::DatasetError;
 use crate::mrclam::{MrclamText, parse_mrclam};
-use crate::stream::Stream;
 use crate::victoria::{VictoriaParkText, parse_victoria_park};
+use diptych_core::stream::Stream;
 use std::path::Path;
 
 /// The embedded streams: `(name, description)`.

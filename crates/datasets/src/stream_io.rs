@@ -12,7 +12,7 @@
 //! directory, renamed over the target once complete.
 
 use crate::error::{DatasetError, ParseError};
-use crate::stream::Stream;
+use diptych_core::stream::Stream;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -108,13 +108,13 @@ pub fn stream_from_json(text: &str, file: &Path) -> Result<Stream, DatasetError>
     }
     let envelope: EnvelopeIn = serde_json::from_str(text)
         .map_err(|e| parse_error(e, "a diptych-stream version 1 body"))?;
-    envelope.stream.validate().map_err(|e| match e {
-        DatasetError::Invalid { message, .. } => DatasetError::Invalid {
+    envelope
+        .stream
+        .validate()
+        .map_err(|e| DatasetError::Invalid {
             file: file.to_path_buf(),
-            message,
-        },
-        other => other,
-    })?;
+            message: e.message,
+        })?;
     Ok(envelope.stream)
 }
 

@@ -1,11 +1,11 @@
 //! Counts describing a step stream (what `diptych info` prints for one).
 
-use crate::stream::Stream;
+use diptych_core::stream::Stream;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// Counts describing a step stream, in the same terms as
-/// [`crate::graph_ops::GraphSummary`] where they apply.
+/// [`diptych_core::graph_ops::GraphSummary`] where they apply.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct StreamSummary {
     /// Name of the format it was read from.

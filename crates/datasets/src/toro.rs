@@ -22,8 +22,8 @@ use crate::builder::{Builder, IdSpace, ValueType};
 use crate::error::{DatasetError, ParseError};
 use crate::format::{ReadOptions, Warning, push_numbers};
 use crate::g2o::{file_ids, swap_blocks, unsupported};
-use crate::graph::{FactorKind, PoseGraph, Value, VarId};
 use crate::lines::{Line, records, symmetric_from_upper, upper_entries};
+use diptych_core::graph::{FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{Se2, Se3, So3};
 use nalgebra::{Matrix2, Matrix3, Matrix6, Vector3};
 use std::fmt::Write as _;
@@ -255,7 +255,7 @@ pub fn write(graph: &PoseGraph) -> Result<String, DatasetError> {
         out.push('\n');
     }
     for factor in &graph.factors {
-        let (a, b) = crate::graph_ops::factor_variables(&factor.kind);
+        let (a, b) = diptych_core::graph_ops::factor_variables(&factor.kind);
         let ia = ids[&a];
         let ib = b.map(|v| ids[&v]).unwrap_or(0);
         match &factor.kind {
@@ -288,7 +288,7 @@ pub fn write(graph: &PoseGraph) -> Result<String, DatasetError> {
             other => {
                 return Err(unsupported(format!(
                     "a {} factor has no TORO form",
-                    crate::graph_ops::factor_type_name(other)
+                    diptych_core::graph_ops::factor_type_name(other)
                 )));
             }
         }

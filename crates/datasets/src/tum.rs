@@ -4,8 +4,8 @@
 
 use crate::error::{DatasetError, ParseError};
 use crate::format::{Warning, push_numbers, write_atomically};
-use crate::graph::{PoseGraph, Value, VarId};
 use crate::lines::{Line, decode, records, rotation_from_xyzw};
+use diptych_core::graph::{PoseGraph, Value, VarId};
 use diptych_geometry::{Se3, So3};
 use nalgebra::Vector3;
 use std::path::Path;

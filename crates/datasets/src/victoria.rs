@@ -28,8 +28,10 @@
 //!   `None`, `associations` empty because unknown).
 
 use crate::error::{DatasetError, ParseError};
-use crate::stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};
 use crate::stream_parse::{PiecewiseCursor, check_time_order, csv_records, file_in};
+use diptych_core::stream::{
+    GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion,
+};
 use diptych_geometry::Se2;
 use diptych_models::{Control, wrap_angle};
 use nalgebra::{Matrix2, Matrix3, Vector2};

@@ -1,10 +1,11 @@
 //! Readers, writers and summaries of the pose-graph formats on the
 //! embedded datasets and on small hand-written files.
 
-use diptych_datasets::graph_ops::{connected_components, summarise};
+use diptych_core::graph_ops::{connected_components, summarise};
+use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId, initialise_by_chaining};
 use diptych_datasets::{
-    Factor, FactorKind, Format, PoseGraph, ReadOptions, Se3InfoConvention, Value, VarId, embedded,
-    g2o, initialise_by_chaining, read_graph, read_graph_str, tum, write_graph,
+    Format, ReadOptions, Se3InfoConvention, embedded, g2o, read_graph, read_graph_str, tum,
+    write_graph,
 };
 use diptych_geometry::{LieGroup, Se2, Se3, So3};
 use nalgebra::{Matrix2, Matrix3, Matrix6, Vector3};
@@ -15,10 +16,10 @@ fn read_str(text: &str, format: Option<Format>) -> PoseGraph {
         .0
 }
 
-fn summary_of(name: &str) -> diptych_datasets::GraphSummary {
+fn summary_of(name: &str) -> diptych_core::GraphSummary {
     let g = embedded::graph(name).expect("embedded dataset");
     let (graph, _) = embedded::read(name).expect("embedded dataset reads");
-    summarise(&graph, Some(g.format))
+    summarise(&graph, Some(g.format.name()))
 }
 
 #[test]
@@ -81,7 +82,7 @@ fn every_listed_graph_reads_and_is_detected() {
 }
 
 fn all_have_values(graph: &PoseGraph) -> bool {
-    diptych_datasets::graph_ops::variables(graph)
+    diptych_core::graph_ops::variables(graph)
         .iter()
         .all(|v| graph.values.contains_key(v))
 }

@@ -2,9 +2,9 @@
 //! with the line, the column and the option that repairs them; repaired
 //! (eigenvalues raised to a floor relative to the largest) with that option.
 
+use diptych_core::{FactorKind, PoseGraph};
 use diptych_datasets::{
-    DatasetError, FactorKind, Format, INFORMATION_REPAIR_FLOOR, PoseGraph, ReadOptions, Warning,
-    read_graph_str,
+    DatasetError, Format, INFORMATION_REPAIR_FLOOR, ReadOptions, Warning, read_graph_str,
 };
 use nalgebra::{DMatrix, Matrix3, Matrix6};
 

@@ -1,8 +1,8 @@
 //! The seeded simulator: determinism, truth consistency, sensor limits,
 //! clutter rate, closed routes.
 
+use diptych_core::{SensorKind, Stream};
 use diptych_datasets::simulator::{ControlKind, SIM_WORLDS, SimConfig, SimWorld, simulate};
-use diptych_datasets::{SensorKind, Stream};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{Control, MeasurementModel, MotionModel, RangeBearing2};
 

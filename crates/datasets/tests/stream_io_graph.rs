@@ -1,10 +1,11 @@
 //! The stream file format and the stream-to-pose-graph conversion.
 
+use diptych_core::stream_graph::stream_to_pose_graph;
+use diptych_core::{FactorKind, Stream, Value, VarId};
+use diptych_datasets::DatasetError;
 use diptych_datasets::simulator::{SimConfig, SimWorld, simulate};
 use diptych_datasets::stream_embedded::embedded_stream;
-use diptych_datasets::stream_graph::stream_to_pose_graph;
 use diptych_datasets::stream_io::{read_stream, stream_from_json, stream_to_json, write_stream};
-use diptych_datasets::{DatasetError, FactorKind, Stream, Value, VarId};
 use diptych_geometry::LieGroup;
 use std::path::Path;
 

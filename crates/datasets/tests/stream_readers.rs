@@ -1,6 +1,7 @@
 //! The raw Victoria Park and MRCLAM readers on the embedded data and on
 //! broken inputs.
 
+use diptych_core::Stream;
 use diptych_datasets::mrclam::{MrclamText, interpolate_pose, parse_mrclam, read_mrclam_dir};
 use diptych_datasets::stream_embedded::{
     EMBEDDED_STREAMS, embedded_stream, mrclam7_robot1_text, victoria_park_text,
@@ -8,7 +9,7 @@ use diptych_datasets::stream_embedded::{
 use diptych_datasets::victoria::{
     ENCODER_OFFSET, VictoriaParkText, WHEELBASE, parse_victoria_park, read_victoria_park_dir,
 };
-use diptych_datasets::{DatasetError, ParseError, Stream};
+use diptych_datasets::{DatasetError, ParseError};
 use diptych_geometry::Se2;
 use diptych_models::{Control, MotionModel, wrap_angle};
 use std::path::Path;

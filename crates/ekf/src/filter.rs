@@ -1,7 +1,7 @@
 //! The filter: prediction, update, augmentation and association.
 
 use crate::config::{Association, ConfigError, EkfConfig};
-use diptych_datasets::{Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream};
+use diptych_core::{Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream};
 use diptych_geometry::Se2;
 use diptych_models::world::{
     covariance_to_tangent, covariance_to_world, motion_jacobian_to_world, to_world_jacobian,
@@ -566,7 +566,7 @@ impl Filter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use diptych_datasets::{Sensor, SensorKind, StreamMotion};
+    use diptych_core::{Sensor, SensorKind, StreamMotion};
     use diptych_geometry::numerical::jacobian_vector;
     use nalgebra::{Vector3, Vector5};
 

@@ -9,7 +9,7 @@
 //!   the right tangent; their Jacobians are converted with
 //!   `diptych_models::world` (`J_world = J_right M^-1`, `G = M' F M^-1`,
 //!   `Q_world = M' Q M'^T`, `M = blockdiag(R, 1)`).
-//! - The pose covariance reported in [`diptych_datasets::Estimate`] is
+//! - The pose covariance reported in [`diptych_core::Estimate`] is
 //!   converted back to the right tangent at the current pose.
 //! - Units: metres, radians, seconds.
 //!

@@ -3,7 +3,7 @@
 mod common;
 
 use common::{World, position_rmse};
-use diptych_datasets::{Observation, OnlineEstimator, Step, Stream};
+use diptych_core::{Observation, OnlineEstimator, Step, Stream};
 use diptych_ekf::{Association, EkfConfig, EkfSlam};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::Control;

@@ -2,8 +2,8 @@
 //! (velocity controls, a +-70 degree field of view, missed detections and
 //! clutter, which known association rejects as it carries no id).
 
+use diptych_core::{OnlineEstimator, Stream};
 use diptych_datasets::simulator::{SimConfig, simulate};
-use diptych_datasets::{OnlineEstimator, Stream};
 use diptych_ekf::{EkfConfig, EkfSlam};
 
 /// Position errors of the filtered trajectory against the truth.

@@ -1,8 +1,9 @@
 //! Errors of the comparison runner and its reports.
 
 use crate::MetricError;
+use diptych_core::{EstimatorError, InvalidData};
+use diptych_datasets::DatasetError;
 use diptych_datasets::simulator::SimConfigError;
-use diptych_datasets::{DatasetError, EstimatorError};
 use std::path::PathBuf;
 
 /// Why a comparison or its report failed.
@@ -11,9 +12,12 @@ pub enum EvalError {
     /// The comparison's configuration cannot be run on this source.
     #[error("comparison configuration: {0}")]
     Config(String),
-    /// The stream or its pose graph is invalid.
+    /// The stream could not be read.
     #[error(transparent)]
     Dataset(#[from] DatasetError),
+    /// The stream or its pose graph is inconsistent.
+    #[error(transparent)]
+    InvalidData(#[from] InvalidData),
     /// The simulator rejected its configuration.
     #[error(transparent)]
     Simulation(#[from] SimConfigError),

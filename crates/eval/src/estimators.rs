@@ -8,7 +8,7 @@
 //! build it in [`online_estimator`].
 
 use crate::EvalError;
-use diptych_datasets::{OnlineEstimator, ParticleState, Stream};
+use diptych_core::{OnlineEstimator, ParticleState, Stream};
 use diptych_ekf::{EkfConfig, EkfSlam};
 use diptych_fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
 use diptych_geometry::{LieGroup, Se2};
@@ -229,7 +229,7 @@ impl TrackedEstimator for Isam2Estimator {
     fn snapshot(&self, _with_particles: bool) -> Snapshot {
         let key = self.latest_pose_key();
         let pose = match self.isam().estimate_of(key) {
-            Some(diptych_datasets::Value::Pose2(p)) => p,
+            Some(diptych_core::Value::Pose2(p)) => p,
             _ => Se2::identity(),
         };
         let covariance = self.latest_pose_covariance();

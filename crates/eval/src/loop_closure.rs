@@ -1,6 +1,6 @@
 //! Finding the step at which a stream closes its first loop.
 
-use diptych_datasets::Stream;
+use diptych_core::Stream;
 use std::collections::BTreeMap;
 
 /// How a loop closure was found.

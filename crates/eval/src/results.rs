@@ -5,7 +5,7 @@ use crate::estimators::EstimatorKind;
 use crate::loop_closure::LoopClosure;
 use crate::runner::CompareConfig;
 use crate::{NeesBand, TimeStats};
-use diptych_datasets::{GroundTruth, ParticleState};
+use diptych_core::{GroundTruth, ParticleState};
 use diptych_geometry::Se2;
 use nalgebra::{Matrix3, Vector2};
 use serde::{Deserialize, Serialize};

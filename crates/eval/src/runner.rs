@@ -54,8 +54,8 @@ use crate::{
     pair_fixes_by_interpolation, pair_with_truth, peak_memory_bytes, pose_nees_se2, rpe_se2,
     time_stats,
 };
-use diptych_datasets::stream_graph::stream_to_pose_graph;
-use diptych_datasets::{GroundTruth, PoseGraph, Stream, Value, VarId, initialise_by_chaining};
+use diptych_core::stream_graph::stream_to_pose_graph;
+use diptych_core::{GroundTruth, PoseGraph, Stream, Value, VarId, initialise_by_chaining};
 use diptych_geometry::Se2;
 use diptych_smoother::{Problem, SolverOptions, Values, optimize};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};

@@ -18,9 +18,9 @@
 //!   recorded data and is rejected.
 
 use crate::EvalError;
+use diptych_core::{Stream, StreamMotion};
 use diptych_datasets::simulator::{SIM_WORLDS, SimConfig, SimWorld, simulate};
 use diptych_datasets::stream_embedded::{EMBEDDED_STREAMS, embedded_stream};
-use diptych_datasets::{Stream, StreamMotion};
 use diptych_geometry::LieGroup;
 use diptych_models::Control;
 use nalgebra::{Matrix3, Vector3};

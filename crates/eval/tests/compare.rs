@@ -1,8 +1,8 @@
 //! The comparison runner and its report on a short simulated loop with
 //! known association and the simulator's nominal (moderate) noise.
 
+use diptych_core::stream_graph::stream_to_pose_graph;
 use diptych_datasets::simulator::{LandmarkField, Route, SimConfig, SimWorld, simulate};
-use diptych_datasets::stream_graph::stream_to_pose_graph;
 use diptych_datasets::tum::read_trajectory_file;
 use diptych_eval::estimators::AssociationMode;
 use diptych_eval::loop_closure::LoopClosureEvidence;

@@ -3,7 +3,7 @@
 //! unknown association: the cost should grow like log K.
 
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
-use diptych_datasets::{Observation, Sensor, SensorKind, Step};
+use diptych_core::{Observation, Sensor, SensorKind, Step};
 use diptych_fastslam::{
     AssociationRule, FastSlam, FastSlamConfig, Landmark, LandmarkMap, SensorModel,
 };

@@ -4,7 +4,7 @@
 //! Reads the resident set size (`VmRSS`) and its peak (`VmHWM`) from
 //! `/proc/self/status` (Linux).
 
-use diptych_datasets::{Observation, Sensor, SensorKind, Step};
+use diptych_core::{Observation, Sensor, SensorKind, Step};
 use diptych_fastslam::{FastSlam, FastSlamConfig, Landmark, LandmarkMap, SensorModel};
 use diptych_geometry::Se2;
 use diptych_models::{

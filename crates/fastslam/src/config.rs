@@ -61,7 +61,7 @@ pub struct LogOddsConfig {
     pub max: f64,
     /// Only landmarks closer than this (m, capped at the sensor's maximum
     /// range) are penalised when not observed; `None` uses the sensor's
-    /// declared reliable range ([`diptych_datasets::Sensor::reliable_range`]),
+    /// declared reliable range ([`diptych_core::Sensor::reliable_range`]),
     /// or its maximum range where it declares none. A real detector's
     /// detection probability falls with range long before its nominal
     /// maximum, and a landmark it merely fails to detect must not be

@@ -8,7 +8,7 @@ use crate::particle::{Particle, StepContext};
 use crate::path::{Path, distinct_ancestors};
 use crate::resample::{effective_sample_size, normalize_log_weights, resample};
 use crate::view::Sector;
-use diptych_datasets::{
+use diptych_core::{
     Estimate, EstimatorError, OnlineEstimator, ParticleState, Sensor, Step, Stream,
 };
 use diptych_geometry::{LieGroup, Se2};

@@ -1,7 +1,7 @@
 //! The shared models, chosen from a stream's description.
 
 use crate::config::FastSlamError;
-use diptych_datasets::{Sensor, StreamMotion};
+use diptych_core::{Sensor, StreamMotion};
 use diptych_models::{AnyMotionModel, Control, MotionModel};
 
 /// A motion model over the dataset-level [`Control`] that can tell which

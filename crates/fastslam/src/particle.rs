@@ -14,7 +14,7 @@ use crate::map::{Landmark, LandmarkMap};
 use crate::models::StreamMotionModel;
 use crate::path::Path;
 use crate::view::Sector;
-use diptych_datasets::{Observation, Step};
+use diptych_core::{Observation, Step};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{MeasurementModel, compound};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};

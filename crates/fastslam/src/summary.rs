@@ -3,7 +3,7 @@
 
 use crate::filter::{FastSlam, WeightCollapse};
 use crate::models::StreamMotionModel;
-use diptych_datasets::{EstimatorError, GroundTruth, OnlineEstimator, Stream};
+use diptych_core::{EstimatorError, GroundTruth, OnlineEstimator, Stream};
 use diptych_geometry::Se2;
 use diptych_models::MeasurementModel;
 use nalgebra::{Rotation2, Vector2};

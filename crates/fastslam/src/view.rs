@@ -6,7 +6,7 @@
 //! from the body x axis, counter-clockwise positive; ranges in metres,
 //! angles in radians.
 
-use diptych_datasets::Sensor;
+use diptych_core::Sensor;
 use diptych_geometry::Se2;
 use nalgebra::Vector2;
 use std::f64::consts::PI;
@@ -108,7 +108,7 @@ impl SensorView {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use diptych_datasets::SensorKind;
+    use diptych_core::SensorKind;
     use nalgebra::Matrix2;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;

@@ -1,7 +1,7 @@
 //! Bad input gives typed errors.
 
+use diptych_core::{OnlineEstimator, StreamMotion};
 use diptych_datasets::simulator::{ControlKind, SimConfig, simulate};
-use diptych_datasets::{OnlineEstimator, StreamMotion};
 use diptych_fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamError};
 
 #[test]
@@ -58,7 +58,7 @@ fn bad_steps_are_errors_not_panics() {
         .expect_err("odometry control on a velocity model");
     assert_eq!(err.step, 1);
     let mut nan = stream.steps[0].clone();
-    nan.observations.push(diptych_datasets::Observation {
+    nan.observations.push(diptych_core::Observation {
         z: nalgebra::Vector2::new(f64::NAN, 0.0),
         landmark: Some(1),
     });

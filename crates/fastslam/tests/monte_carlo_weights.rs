@@ -1,7 +1,7 @@
 //! Monte Carlo association: the weighted particles' association frequencies
 //! are the exact posterior over associations.
 
-use diptych_datasets::{Observation, Sensor, SensorKind, Step};
+use diptych_core::{Observation, Sensor, SensorKind, Step};
 use diptych_fastslam::{
     AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, Landmark, LandmarkMap,
 };

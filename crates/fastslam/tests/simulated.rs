@@ -1,7 +1,7 @@
 //! FastSLAM on simulated worlds with ground truth (the dataset simulator).
 
+use diptych_core::{OnlineEstimator, Stream};
 use diptych_datasets::simulator::{LandmarkField, Route, SimConfig, SimWorld, simulate};
-use diptych_datasets::{OnlineEstimator, Stream};
 use diptych_fastslam::{
     AssociationRule, ExclusionSolver, FastSlam, FastSlamConfig, FastSlamVersion, LogOddsConfig,
     RunSummary, run, summary::rigid_alignment,

@@ -10,7 +10,7 @@ use std::hint::black_box;
 
 const DATASETS: [&str; 4] = ["m3500", "intel", "sphere2500", "garage"];
 
-fn load(name: &str) -> diptych_datasets::PoseGraph {
+fn load(name: &str) -> diptych_core::PoseGraph {
     match diptych_datasets::embedded::read(name) {
         Ok((graph, _)) => graph,
         Err(e) => panic!("embedded dataset {name}: {e}"),

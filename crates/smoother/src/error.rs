@@ -1,7 +1,7 @@
 //! Typed errors of the smoother.
 
 use crate::values::Key;
-use diptych_datasets::VarId;
+use diptych_core::VarId;
 
 /// Where a factor came from, for error messages: its index in the problem
 /// and, when it was read from a file, the 1-based line.

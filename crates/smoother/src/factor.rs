@@ -20,7 +20,7 @@
 
 use crate::kernel::RobustKernel;
 use crate::values::{Key, Values, Variable};
-use diptych_datasets::VarId;
+use diptych_core::VarId;
 use diptych_models::Gaussian;
 use nalgebra::{SMatrix, SVector};
 

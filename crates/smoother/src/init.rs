@@ -27,7 +27,7 @@
 use crate::error::SmootherError;
 use crate::problem::Problem;
 use crate::values::Values;
-use diptych_datasets::{FactorKind, PoseGraph, Value, VarId};
+use diptych_core::{FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{LieGroup, Se2, Se3, So2, So3};
 use diptych_models::wrap_angle;
 use faer::sparse::{SparseColMat, Triplet};
@@ -139,7 +139,7 @@ pub fn odometry(graph: &PoseGraph) -> Result<Values, SmootherError> {
     chained
         .values
         .retain(|k, _| !matches!(k, VarId::Pose(_)) || Some(*k) == anchor);
-    let report = diptych_datasets::initialise_by_chaining(&mut chained);
+    let report = diptych_core::initialise_by_chaining(&mut chained);
     if let Some(&var) = report.uninitialised.first() {
         return Err(SmootherError::Initialisation(format!(
             "odometry chaining cannot reach {var:?}"

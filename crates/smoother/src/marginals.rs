@@ -19,7 +19,7 @@ use crate::linear::{FactorizationError, LinearSolverKind};
 use crate::problem::Problem;
 use crate::system::{Gauge, System};
 use crate::values::Key;
-use diptych_datasets::VarId;
+use diptych_core::VarId;
 use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 

@@ -5,7 +5,7 @@ use crate::error::{FactorRef, SmootherError};
 use crate::factor::{EvalError, GraphFactor};
 use crate::kernel::RobustKernel;
 use crate::values::{Entry, Key, Values, is_finite};
-use diptych_datasets::{FactorKind, PoseGraph, Value};
+use diptych_core::{FactorKind, PoseGraph, Value};
 use diptych_models::NoiseError;
 
 /// Values, factors and the set of variables held fixed.
@@ -28,7 +28,7 @@ pub struct Problem {
 /// [`Key`]s (added by [`Problem::add_keyed_factor`]).
 #[derive(Debug)]
 pub enum ProblemFactor {
-    /// A factor over [`diptych_datasets::VarId`]s.
+    /// A factor over [`diptych_core::VarId`]s.
     Builtin(Box<dyn GraphFactor>),
     /// A factor over [`Key`]s.
     Keyed(Box<dyn GraphFactor<Key>>),
@@ -252,7 +252,7 @@ impl Problem {
         Ok(origin.index)
     }
 
-    /// Holds `key` (a [`diptych_datasets::VarId`] or a [`Key`]) at its current value.
+    /// Holds `key` (a [`diptych_core::VarId`] or a [`Key`]) at its current value.
     pub fn fix(&mut self, key: impl Into<Key>) -> Result<(), SmootherError> {
         let key = key.into();
         let slot = self

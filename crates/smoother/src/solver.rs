@@ -18,7 +18,7 @@ use crate::linear::{FactorizationError, LinearSolverKind};
 use crate::problem::Problem;
 use crate::system::{Gauge, System};
 use crate::values::Values;
-use diptych_datasets::VarId;
+use diptych_core::VarId;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 

@@ -11,7 +11,7 @@ use crate::linear::{
 };
 use crate::problem::Problem;
 use crate::values::{Key, Values};
-use diptych_datasets::VarId;
+use diptych_core::VarId;
 use faer::sparse::SparseColMatRef;
 
 /// What to do about parts of the graph that no absolute factor (prior)
@@ -568,7 +568,7 @@ impl System {
 mod tests {
     use super::*;
     use crate::factors::{Between, Between2Factor};
-    use diptych_datasets::Value;
+    use diptych_core::Value;
     use diptych_geometry::Se2;
     use diptych_models::Gaussian;
 

@@ -67,7 +67,7 @@
 //! [`Values::at`], [`Values::key_at`], [`Values::to_map`]) see only the
 //! built-in variables; [`Values::len`] counts every variable.
 
-use diptych_datasets::{Value, VarId};
+use diptych_core::{Value, VarId};
 use diptych_geometry::{LieGroup, Se2, Se3};
 use nalgebra::{SVector, Vector2, Vector3};
 use std::any::Any;
@@ -523,7 +523,7 @@ impl Values {
         }
     }
     /// The built-in variables as an ordered map, e.g. to write a
-    /// [`diptych_datasets::PoseGraph`].
+    /// [`diptych_core::PoseGraph`].
     pub fn to_map(&self) -> BTreeMap<VarId, Value> {
         self.iter().map(|(k, v)| (k, *v)).collect()
     }

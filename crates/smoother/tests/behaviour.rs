@@ -3,7 +3,7 @@
 mod common;
 
 use common::graph;
-use diptych_datasets::{Factor, FactorKind, PoseGraph, Value, VarId};
+use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::{
     DoglegParams, Gauge, LevenbergMarquardtParams, Method, Problem, RobustKernel, SmootherError,

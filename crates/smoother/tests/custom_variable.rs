@@ -3,7 +3,7 @@
 //! `Values` as the poses, estimated by every solver, with their Jacobians,
 //! marginals and errors checked.
 
-use diptych_datasets::Value;
+use diptych_core::Value;
 use diptych_geometry::{LieGroup, Se2, So2};
 use diptych_models::{Gaussian, wrap_angle};
 use diptych_smoother::factors::{Between, PosePrior};

@@ -4,7 +4,7 @@
 
 mod isam2_common;
 
-use diptych_datasets::{FactorKind, Value};
+use diptych_core::{FactorKind, Value};
 use diptych_geometry::LieGroup;
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::{Factorization, Isam2, Isam2Error, Isam2Params};
@@ -117,9 +117,9 @@ fn exact_isam2_equals_a_batch_solve_after_every_step() {
     }
 }
 
-fn keys_apart(a: diptych_datasets::VarId, b: diptych_datasets::VarId) -> bool {
+fn keys_apart(a: diptych_core::VarId, b: diptych_core::VarId) -> bool {
     match (a, b) {
-        (diptych_datasets::VarId::Pose(i), diptych_datasets::VarId::Pose(j)) => j > i + 1,
+        (diptych_core::VarId::Pose(i), diptych_core::VarId::Pose(j)) => j > i + 1,
         _ => false,
     }
 }
@@ -396,7 +396,7 @@ fn relinearisation_follows_the_threshold_and_the_skip() {
 
 #[test]
 fn marginals_from_the_bayes_tree_match_the_batch_marginals() {
-    use diptych_datasets::{Factor, PoseGraph};
+    use diptych_core::{Factor, PoseGraph};
     use diptych_smoother::Gauge;
     use diptych_smoother::marginals::marginal_covariances;
     use diptych_smoother::{Problem, Values};

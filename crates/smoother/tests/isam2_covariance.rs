@@ -1,8 +1,8 @@
 //! iSAM2's covariances at the estimate `theta (+) delta`, not at the
 //! linearisation point `theta`.
 
+use diptych_core::{FactorKind, OnlineEstimator, Value};
 use diptych_datasets::simulator::{SimConfig, simulate};
-use diptych_datasets::{FactorKind, OnlineEstimator, Value};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::{Isam2, Isam2Estimator, Isam2EstimatorConfig, Isam2Params};

@@ -1,7 +1,7 @@
 //! The iSAM2 online estimator on simulated streams with ground truth.
 
+use diptych_core::{OnlineEstimator, SensorKind, Stream};
 use diptych_datasets::simulator::{ControlKind, SimConfig, simulate};
-use diptych_datasets::{OnlineEstimator, SensorKind, Stream};
 use diptych_smoother::isam2::{Association, GatingCache, Isam2Estimator, Isam2EstimatorConfig};
 use diptych_smoother::{L, X};
 use nalgebra::{Matrix2, Vector2};

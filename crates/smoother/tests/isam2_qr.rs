@@ -4,7 +4,7 @@
 
 mod isam2_common;
 
-use diptych_datasets::{FactorKind, Value};
+use diptych_core::{FactorKind, Value};
 use diptych_geometry::Se2;
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::{

@@ -3,7 +3,7 @@
 
 mod isam2_common;
 
-use diptych_datasets::{Factor, FactorKind, PoseGraph, Value, VarId};
+use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId};
 use diptych_smoother::isam2::{Isam2Params, ReplayOptions, replay_graph, replay_graph_with};
 use diptych_smoother::{Method, Problem, SolverOptions, StoppingCriteria, optimize};
 use isam2_common::random_world;

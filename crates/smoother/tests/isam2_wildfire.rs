@@ -5,7 +5,7 @@
 //! previous values. Small changes then cannot pile up in a parent without
 //! reaching its children.
 
-use diptych_datasets::{FactorKind, Value, VarId};
+use diptych_core::{FactorKind, Value, VarId};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::{Factorization, Isam2, Isam2Params, RelinearizeThreshold};

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{assert_relative, graph};
-use diptych_datasets::{Factor, FactorKind, PoseGraph, Value, VarId};
+use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::{
     DoglegParams, Gauge, InitStrategy, LevenbergMarquardtParams, LinearSolverKind, LinearSystem,

@@ -1,7 +1,7 @@
 //! Small synthetic pose graphs with known ground truth.
 #![allow(dead_code)]
 
-use diptych_datasets::{Factor, FactorKind, PoseGraph, Value, VarId};
+use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{LieGroup, Se2, Se3, So3};
 use nalgebra::{Matrix3, Matrix6, Vector3};
 use rand::{RngExt, SeedableRng};

@@ -4,8 +4,8 @@ use crate::CliError;
 use crate::args::{AssociationChoice, FastslamArgs, ResampleChoice};
 use crate::load::{load, source_options};
 use crate::output::{planar_trajectory, print_json, progress_bar};
-use diptych_datasets::OnlineEstimator;
-use diptych_datasets::Stream;
+use diptych_core::OnlineEstimator;
+use diptych_core::Stream;
 use diptych_datasets::tum::write_trajectory_file;
 use diptych_fastslam::summary::{RunSummary, run as run_filter};
 use diptych_fastslam::{

@@ -5,10 +5,10 @@ use crate::CliError;
 use crate::args::{FactorizationChoice, IncrementalArgs};
 use crate::load::{load, source_options};
 use crate::output::{planar_trajectory, print_json, progress_bar};
+use diptych_core::{OnlineEstimator, PoseGraph, Stream};
 use diptych_datasets::format::write_atomically;
 use diptych_datasets::source::Dataset;
 use diptych_datasets::tum::{trajectory_from_graph, write_trajectory_file};
-use diptych_datasets::{OnlineEstimator, PoseGraph, Stream};
 use diptych_eval::relabel_stream;
 use diptych_smoother::init::{InitStrategy, initialise};
 use diptych_smoother::isam2::{

@@ -4,7 +4,7 @@ use crate::CliError;
 use crate::args::DatasetArgs;
 use crate::load::{load, source_options};
 use crate::output::print_json;
-use diptych_datasets::graph_ops::summarise;
+use diptych_core::graph_ops::summarise;
 use diptych_datasets::source::Dataset;
 use diptych_datasets::stream_summary::summarise_stream;
 
@@ -12,7 +12,7 @@ pub fn run(args: &DatasetArgs, json: bool) -> Result<(), CliError> {
     let loaded = load(args, &source_options(args))?;
     match &loaded.dataset {
         Dataset::Graph { graph, format, .. } => {
-            let summary = summarise(graph, Some(*format));
+            let summary = summarise(graph, Some(format.name()));
             if json {
                 return print_json(&summary);
             }

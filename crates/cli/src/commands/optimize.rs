@@ -5,7 +5,7 @@ use crate::args::{CertifyInit, InitChoice, LinearSolverChoice, OptimizeArgs, Sol
 use crate::commands::certify::certified;
 use crate::load::{load, source_options};
 use crate::output::print_json;
-use diptych_datasets::VarId;
+use diptych_core::VarId;
 use diptych_datasets::format::{Format, write_graph};
 use diptych_datasets::tum::{trajectory_from_graph, write_trajectory_file};
 use diptych_smoother::init::{InitStrategy, initialise};

@@ -1,7 +1,7 @@
 //! A tiny seeded world for the filter's tests: a robot driving a circle
 //! with noisy odometry among point landmarks seen by a range-bearing sensor.
 
-use diptych_datasets::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};
+use diptych_core::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{Control, Gaussian, MeasurementModel, RangeBearing2};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};

@@ -1,5 +1,5 @@
 //! Built-in factors, and the constructors that turn a dataset's
-//! [`diptych_datasets::FactorKind`] into a graph factor.
+//! [`diptych_core::FactorKind`] into a graph factor.
 
 mod landmark;
 mod pose;
@@ -9,7 +9,7 @@ pub use pose::{Between, PointPrior, PosePrior, PositionPrior2, PositionPrior3};
 
 use crate::factor::{BinaryFactor, GraphFactor, UnaryFactor};
 use crate::kernel::RobustKernel;
-use diptych_datasets::FactorKind;
+use diptych_core::FactorKind;
 use diptych_geometry::{Se2, Se3};
 use diptych_models::{Gaussian, NoiseError};
 

@@ -7,7 +7,7 @@ use super::{Isam2Error, Isam2Params, UpdateResult};
 use crate::error::{FactorRef, SmootherError};
 use crate::factor::{EvalError, GraphFactor};
 use crate::values::{Key, Values, is_finite, retract, tangent_dim};
-use diptych_datasets::{Value, VarId};
+use diptych_core::{Value, VarId};
 use std::borrow::Cow;
 
 /// A factor of the estimator with its variables and its linearisation at

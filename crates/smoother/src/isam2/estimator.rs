@@ -19,7 +19,7 @@ use crate::factors::{
     Between, PosePrior, RangeBearing2 as RangeBearingResidual, RelativePosition2,
 };
 use crate::values::{L, Values, X};
-use diptych_datasets::{
+use diptych_core::{
     Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream, Value, VarId,
 };
 use diptych_geometry::{LieGroup, Se2};

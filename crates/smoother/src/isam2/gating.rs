@@ -39,7 +39,7 @@ use super::Isam2Error;
 use super::engine::Isam2;
 use super::tree::{Clique, NONE};
 use crate::error::SmootherError;
-use diptych_datasets::VarId;
+use diptych_core::VarId;
 use nalgebra::DMatrix;
 use std::collections::HashMap;
 

@@ -253,7 +253,7 @@ pub(crate) fn linearize_into(
 mod tests {
     use super::*;
     use crate::factors::from_kind;
-    use diptych_datasets::{FactorKind, Value, VarId};
+    use diptych_core::{FactorKind, Value, VarId};
     use diptych_geometry::Se2;
     use nalgebra::Matrix3;
 

@@ -21,7 +21,7 @@
 use super::Isam2Error;
 use super::engine::Isam2;
 use crate::error::SmootherError;
-use diptych_datasets::{Value, VarId};
+use diptych_core::{Value, VarId};
 use diptych_geometry::{LieGroup, Se2, Se3};
 use nalgebra::{DMatrix, SVector};
 use std::collections::HashMap;

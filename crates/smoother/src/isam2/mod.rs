@@ -79,7 +79,7 @@ pub use replay::{ReplayOptions, ReplayReport, ReplayStep, replay_graph, replay_g
 
 use crate::error::SmootherError;
 use crate::values::Symbol;
-use diptych_datasets::{Value, VarId};
+use diptych_core::{Value, VarId};
 use serde::{Deserialize, Serialize};
 
 /// When a variable is relinearised: its `delta` (tangent of the current

@@ -24,7 +24,7 @@ use crate::factor::GraphFactor;
 use crate::factors::from_kind;
 use crate::problem::Problem;
 use crate::values::Values;
-use diptych_datasets::{FactorKind, PoseGraph, Value, VarId};
+use diptych_core::{FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::LieGroup;
 use nalgebra::Vector2;
 use serde::Serialize;

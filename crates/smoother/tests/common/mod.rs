@@ -2,7 +2,7 @@
 
 #![allow(dead_code)]
 
-use diptych_datasets::PoseGraph;
+use diptych_core::PoseGraph;
 use diptych_smoother::{Method, Problem, SolveReport, SolverOptions, optimize};
 
 /// The embedded pose graph `name`.

@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use diptych_datasets::{FactorKind, Value, VarId};
+use diptych_core::{FactorKind, Value, VarId};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::Isam2;

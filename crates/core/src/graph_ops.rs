@@ -2,7 +2,6 @@
 //! guess by chaining relative measurements, connected components and the
 //! summary printed by `diptych info`.
 
-use crate::format::Format;
 use crate::graph::{FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{LieGroup, Se2, Se3};
 use nalgebra::Vector2;
@@ -351,8 +350,8 @@ fn id_range(ids: impl Iterator<Item = u64> + Clone) -> Option<IdRange> {
     })
 }
 
-/// Summarises `graph`, read from a file of `format` if known.
-pub fn summarise(graph: &PoseGraph, format: Option<Format>) -> GraphSummary {
+/// Summarises `graph`, read from a file of the format named `format` if known.
+pub fn summarise(graph: &PoseGraph, format: Option<&str>) -> GraphSummary {
     let vars = variables(graph);
     let pose_ids: Vec<u64> = vars
         .iter()
@@ -388,7 +387,7 @@ pub fn summarise(graph: &PoseGraph, format: Option<Format>) -> GraphSummary {
         }
     }
     GraphSummary {
-        format: format.map(|f| f.name().to_string()),
+        format: format.map(str::to_string),
         poses: pose_ids.len(),
         landmarks: landmark_ids.len(),
         factors: graph.factors.len(),
@@ -427,7 +426,7 @@ mod tests {
             factors: vec![between(0, 2), between(2, 5), between(5, 0)],
             ..Default::default()
         };
-        let s = summarise(&graph, Some(Format::Isam));
+        let s = summarise(&graph, Some("isam"));
         assert_eq!(
             (s.poses, s.factors, s.loop_closures, s.components),
             (3, 3, 1, 1)

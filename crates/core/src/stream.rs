@@ -215,12 +215,11 @@ impl Stream {
     /// step times non-decreasing from [`Stream::initial_time`], sensor limits
     /// ordered, and ground truth sized to the steps (`poses` empty or
     /// `steps + 1` long, `associations` empty or one entry per observation).
-    pub fn validate(&self) -> Result<(), crate::DatasetError> {
-        self.check()
-            .map_err(|message| crate::DatasetError::Invalid {
-                file: std::path::PathBuf::from(&self.name),
-                message,
-            })
+    pub fn validate(&self) -> Result<(), crate::InvalidData> {
+        self.check().map_err(|message| crate::InvalidData {
+            name: self.name.clone(),
+            message,
+        })
     }
 
     fn check(&self) -> Result<(), String> {

@@ -21,14 +21,13 @@
 //! - Ground truth: the stream's true poses and landmarks, for the variables
 //!   present, where known.
 
-use crate::error::DatasetError;
+use crate::error::InvalidData;
 use crate::graph::{Factor, FactorKind, PoseGraph, Value, VarId};
 use crate::stream::{SensorKind, Stream};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{MeasurementModel, Position2, RangeBearing2, compound};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
 /// Options of [`stream_to_pose_graph`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -48,13 +47,13 @@ impl Default for StreamGraphOptions {
 }
 
 /// The pose graph of a stream with the default options.
-pub fn stream_to_pose_graph(stream: &Stream) -> Result<PoseGraph, DatasetError> {
+pub fn stream_to_pose_graph(stream: &Stream) -> Result<PoseGraph, InvalidData> {
     stream_to_pose_graph_with(stream, &StreamGraphOptions::default())
 }
 
-fn invalid(stream: &Stream, message: String) -> DatasetError {
-    DatasetError::Invalid {
-        file: PathBuf::from(&stream.name),
+fn invalid(stream: &Stream, message: String) -> InvalidData {
+    InvalidData {
+        name: stream.name.clone(),
         message,
     }
 }
@@ -67,7 +66,7 @@ fn factor(kind: FactorKind) -> Factor {
 pub fn stream_to_pose_graph_with(
     stream: &Stream,
     options: &StreamGraphOptions,
-) -> Result<PoseGraph, DatasetError> {
+) -> Result<PoseGraph, InvalidData> {
     stream.validate()?;
     let model = stream
         .motion
