@@ -1,12 +1,15 @@
-//! A step stream as a pose graph, for batch smoothing of a whole stream.
+//! A step stream as factors: the whole stream as a pose graph for the batch
+//! smoother, and the same factors one step at a time for the online
+//! smoother, so that both minimise one objective.
 //!
 //! - Variables: `Pose(k)` for pose `k` of the stream (0 = initial pose,
 //!   `k` = after step `k`) and `Landmark(id)` for every landmark with a known
 //!   association (`Observation::landmark` is `Some`). Observations without
 //!   association are left out: a pose graph has no data association.
 //! - `Prior2` on `Pose(0)`: the stream's initial pose with information
-//!   `initial_covariance^-1`.
-//! - `Between2` from `Pose(k-1)` to `Pose(k)` per step: the step's controls
+//!   `initial_covariance^-1` ([`pose_zero_prior`]); pose 0 is held fixed
+//!   instead when that covariance is not positive definite.
+//! - `Between2` from `Pose(k-1)` to `Pose(k)` per step ([`step_factor`]): the step's controls
 //!   compounded with [`diptych_models::compound`] from the dead-reckoned pose
 //!   `k - 1` give the measured increment `z = T_{k-1}^-1 T_k` and the
 //!   covariance of the predicted pose in its right tangent, which is the
@@ -25,11 +28,14 @@ use crate::error::InvalidData;
 use crate::graph::{Factor, FactorKind, PoseGraph, Value, VarId};
 use crate::stream::{SensorKind, Stream};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{MeasurementModel, Position2, RangeBearing2, compound};
+use diptych_models::{
+    AnyMotionModel, Control, MeasurementModel, Position2, RangeBearing2, compound,
+};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::collections::BTreeMap;
 
-/// Options of [`stream_to_pose_graph`].
+/// Options of the conversion, shared by the batch graph and the online
+/// smoother so that both minimise one objective.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StreamGraphOptions {
     /// Added to the diagonal of every compounded step covariance over
@@ -38,10 +44,15 @@ pub struct StreamGraphOptions {
 }
 
 impl Default for StreamGraphOptions {
-    /// A floor of (1 mm)^2 and (1 mrad)^2.
+    /// A floor of (1 mm)^2 and (1 mrad)^2. A much smaller floor turns the
+    /// direction a two-input control cannot move (sideways, for the
+    /// velocity model) into a near-hard constraint of information 1e10:
+    /// then a centimetre of lateral error costs as much as the whole
+    /// graph, iSAM2's relinearisation thresholds no longer bound its cost,
+    /// and the batch solve converges slowly.
     fn default() -> Self {
         Self {
-            variance_floor: [1e-6, 1e-6, 1e-6],
+            variance_floor: [1e-6; 3],
         }
     }
 }
@@ -62,6 +73,72 @@ fn factor(kind: FactorKind) -> Factor {
     Factor { kind, line: None }
 }
 
+/// How pose 0 is anchored: the `Prior2` factor of the stream's initial pose
+/// with information `initial_covariance^-1`, or `None` when that covariance
+/// is not positive definite (an exactly known start), in which case pose 0
+/// is held fixed at the initial pose.
+pub fn pose_zero_prior(stream: &Stream) -> Option<FactorKind> {
+    let covariance = stream.initial_covariance;
+    let positive = covariance.cholesky().is_some();
+    let information = covariance.try_inverse().filter(|_| positive)?;
+    Some(FactorKind::Prior2 {
+        var: VarId::Pose(0),
+        z: stream.initial_pose,
+        information,
+    })
+}
+
+/// The odometry factor of one step and what it was built from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepFactor {
+    /// The pose the controls predict from the estimate of the previous pose.
+    pub predicted: Se2,
+    /// The `Between2` factor from `Pose(k-1)` to `Pose(k)`.
+    pub factor: FactorKind,
+    /// The factor's covariance over `[x, y, theta]` (the compounded
+    /// covariance plus the floor; the inverse of its information).
+    pub covariance: Matrix3<f64>,
+}
+
+/// The odometry factor of step `k`: the step's `controls` compounded with
+/// [`diptych_models::compound`] from `from` (the estimate of pose `k - 1`)
+/// give the predicted pose `T_k` and the `Between2` factor from `Pose(k-1)`
+/// to `Pose(k)` with `z = T_{k-1}^-1 T_k` and information the inverse of
+/// the compounded covariance (right tangent of `T_k`, which is that of `z`)
+/// plus [`StreamGraphOptions::variance_floor`]. Every motion model of a
+/// stream right-composes a body-frame increment, so `z` and its information
+/// do not depend on `from`. An error names a control the model does not
+/// interpret or a covariance that stays singular.
+pub fn step_factor(
+    model: &AnyMotionModel,
+    from: &Se2,
+    k: u64,
+    controls: &[Control],
+    options: &StreamGraphOptions,
+) -> Result<StepFactor, String> {
+    if let Some(u) = controls.iter().find(|u| !model.accepts(u)) {
+        return Err(format!(
+            "step {k}: control {u:?} does not match the motion model"
+        ));
+    }
+    let floor = Matrix3::from_diagonal(&Vector3::from(options.variance_floor));
+    let (next, _, covariance) = compound(model, from, controls);
+    let covariance = covariance + floor;
+    let information = covariance
+        .try_inverse()
+        .ok_or_else(|| format!("step {k}: step covariance is singular"))?;
+    Ok(StepFactor {
+        predicted: next,
+        factor: FactorKind::Between2 {
+            from: VarId::Pose(k - 1),
+            to: VarId::Pose(k),
+            z: from.between(&next),
+            information,
+        },
+        covariance,
+    })
+}
+
 /// The pose graph of a stream (see the module documentation).
 pub fn stream_to_pose_graph_with(
     stream: &Stream,
@@ -77,35 +154,24 @@ pub fn stream_to_pose_graph_with(
         .noise()
         .map_err(|e| invalid(stream, format!("sensor covariance: {e}")))?;
     let sensor_information = *noise.information();
-    let prior_information = stream
-        .initial_covariance
-        .try_inverse()
-        .ok_or_else(|| invalid(stream, "initial covariance is singular".into()))?;
-    let floor = Matrix3::from_diagonal(&Vector3::from(options.variance_floor));
     let mut graph = PoseGraph::default();
     graph
         .values
         .insert(VarId::Pose(0), Value::Pose2(stream.initial_pose));
-    graph.factors.push(factor(FactorKind::Prior2 {
-        var: VarId::Pose(0),
-        z: stream.initial_pose,
-        information: prior_information,
-    }));
+    match pose_zero_prior(stream) {
+        Some(prior) => graph.factors.push(factor(prior)),
+        None => {
+            graph.fixed.insert(VarId::Pose(0));
+        }
+    }
     let mut pose = stream.initial_pose;
     for (i, step) in stream.steps.iter().enumerate() {
         let k = i as u64 + 1;
-        let (next, _, covariance) = compound(&model, &pose, &step.controls);
-        let information = (covariance + floor)
-            .try_inverse()
-            .ok_or_else(|| invalid(stream, format!("step {k}: step covariance is singular")))?;
-        graph.factors.push(factor(FactorKind::Between2 {
-            from: VarId::Pose(k - 1),
-            to: VarId::Pose(k),
-            z: pose.between(&next),
-            information,
-        }));
-        graph.values.insert(VarId::Pose(k), Value::Pose2(next));
-        pose = next;
+        let step_factor = step_factor(&model, &pose, k, &step.controls, options)
+            .map_err(|message| invalid(stream, message))?;
+        graph.factors.push(factor(step_factor.factor));
+        pose = step_factor.predicted;
+        graph.values.insert(VarId::Pose(k), Value::Pose2(pose));
         for o in &step.observations {
             let Some(id) = o.landmark else { continue };
             let kind = observation_factor(stream.sensor.kind, k, id, &o.z, sensor_information);
@@ -128,7 +194,9 @@ pub fn stream_to_pose_graph_with(
     Ok(graph)
 }
 
-fn observation_factor(
+/// The factor of observation `z` of landmark `id` from pose `pose`, by the
+/// sensor's kind, with the sensor's `information`.
+pub fn observation_factor(
     kind: SensorKind,
     pose: u64,
     id: u64,
@@ -152,7 +220,9 @@ fn observation_factor(
     }
 }
 
-fn initial_landmark(
+/// The landmark an observation `z` from `pose` places, by the inverse of
+/// the sensor's model; `None` where the model has no inverse.
+pub fn initial_landmark(
     kind: SensorKind,
     noise: &diptych_models::Gaussian<2>,
     pose: &Se2,

@@ -1,29 +1,27 @@
 //! iSAM2 as an online estimator of planar landmark SLAM on a [`Stream`].
 //!
-//! Pose `X(0)` gets a prior from the stream's initial pose and covariance
-//! (it is held fixed if that covariance is not positive definite). Step `k`
-//! adds pose `X(k)`, initialised by applying the step's controls to the
-//! current estimate of `X(k-1)` ([`diptych_models::compound`] with the
-//! stream's motion model), a between factor `X(k-1) -> X(k)` whose
-//! measurement is that compounded increment and whose covariance is the
-//! compounded control covariance (right tangent of `X(k)`, plus
-//! [`Isam2EstimatorConfig::motion_variance_floor`] on the diagonal so that
-//! a step without motion noise stays well posed), and one range-bearing or
-//! body-frame position factor per associated observation. New landmarks
-//! are initialised by the inverse measurement model from the predicted pose.
+//! The factors are those of the batch graph of the stream
+//! ([`diptych_core::stream_graph`], with the same
+//! [`Isam2EstimatorConfig::stream_graph`] options), added one step at a
+//! time, so iSAM2 and the batch smoother minimise one objective. Pose `X(0)`
+//! gets the prior of [`stream_graph::pose_zero_prior`] (it is held fixed if
+//! the initial covariance is not positive definite). Step `k` adds pose
+//! `X(k)`, initialised by applying the step's controls to the current
+//! estimate of `X(k-1)`, the between factor of [`stream_graph::step_factor`]
+//! and one factor per associated observation
+//! ([`stream_graph::observation_factor`]). New landmarks are initialised by
+//! the inverse measurement model from the predicted pose.
 
 use super::{GatingCache, Isam2, Isam2Params, UpdateResult};
-use crate::factor::BinaryFactor;
-use crate::factor::{GraphFactor, UnaryFactor};
-use crate::factors::{
-    Between, PosePrior, RangeBearing2 as RangeBearingResidual, RelativePosition2,
-};
+use crate::factor::GraphFactor;
+use crate::factors::from_kind;
 use crate::values::{L, Values, X};
+use diptych_core::stream_graph::{self, StreamGraphOptions};
 use diptych_core::{
-    Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream, Value, VarId,
+    Estimate, EstimatorError, Observation, OnlineEstimator, SensorKind, Step, Stream, Value, VarId,
 };
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{AnyMotionModel, AnySensorModel, Gaussian, MeasurementModel, compound};
+use diptych_models::{AnyMotionModel, AnySensorModel, MeasurementModel};
 use nalgebra::{Matrix2, Matrix2x5, Matrix3, Matrix5, Vector2};
 use std::cell::OnceCell;
 use std::collections::{BTreeSet, HashMap};
@@ -55,9 +53,9 @@ pub struct Isam2EstimatorConfig {
     pub params: Isam2Params,
     /// Data association.
     pub association: Association,
-    /// Variance added to the diagonal of every between factor's covariance
-    /// (m^2, m^2, rad^2; default 1e-10).
-    pub motion_variance_floor: f64,
+    /// How the stream's steps become factors (the variance floor of the
+    /// between factors), as for the batch graph.
+    pub stream_graph: StreamGraphOptions,
     /// Whether [`OnlineEstimator::estimate`] computes landmark covariances
     /// (one marginal per landmark; default true).
     pub landmark_covariances: bool,
@@ -74,38 +72,10 @@ impl Default for Isam2EstimatorConfig {
         Self {
             params: Isam2Params::default(),
             association: Association::Known,
-            motion_variance_floor: 1e-10,
+            stream_graph: StreamGraphOptions::default(),
             landmark_covariances: true,
             screen_candidates: true,
         }
-    }
-}
-
-/// The smoother factor of one observation `z` of `landmark` from `pose`,
-/// on the same model as the stream's sensor.
-fn sensor_factor(
-    sensing: &AnySensorModel,
-    pose: u64,
-    landmark: u64,
-    z: &Vector2<f64>,
-) -> Box<dyn GraphFactor> {
-    let noise = *sensing.noise();
-    match sensing {
-        AnySensorModel::RangeBearing(_) => Box::new(BinaryFactor::new(
-            X(pose),
-            L(landmark),
-            RangeBearingResidual {
-                range: z.x,
-                bearing: z.y,
-            },
-            noise,
-        )),
-        AnySensorModel::Position(_) => Box::new(BinaryFactor::new(
-            X(pose),
-            L(landmark),
-            RelativePosition2 { z: *z },
-            noise,
-        )),
     }
 }
 
@@ -114,6 +84,7 @@ fn sensor_factor(
 struct Setup {
     motion: AnyMotionModel,
     sensing: AnySensorModel,
+    sensor_kind: SensorKind,
     max_range: f64,
 }
 
@@ -228,6 +199,20 @@ impl Isam2Estimator {
         &self.config
     }
 
+    /// One more update without new factors, as GTSAM's `isam.update()`:
+    /// relinearises what the parameters say and re-solves. With
+    /// [`Isam2Params::exact`] it is one Gauss-Newton iteration on the whole
+    /// problem, so a few of them after the last step converge the estimate.
+    pub fn iterate(&mut self) -> Result<(), EstimatorError> {
+        let result = self
+            .isam
+            .update(Vec::new(), &Values::new(), &[])
+            .map_err(|e| self.error(e.to_string()))?;
+        self.pose_marginal = OnceCell::new();
+        self.last_update = Some(result);
+        Ok(())
+    }
+
     /// The underlying iSAM2 solver.
     pub fn isam(&self) -> &Isam2 {
         &self.isam
@@ -251,19 +236,15 @@ impl Isam2Estimator {
             .model()
             .map_err(|e| format!("sensor noise: {e}"))?;
         let start = Value::Pose2(stream.initial_pose);
-        match Gaussian::from_covariance(stream.initial_covariance) {
-            Ok(prior_noise) => {
-                let prior: Box<dyn GraphFactor> = Box::new(UnaryFactor::new(
-                    X(0),
-                    PosePrior::new(stream.initial_pose),
-                    prior_noise,
-                ));
+        match stream_graph::pose_zero_prior(stream) {
+            Some(prior) => {
+                let prior = from_kind(&prior, None).map_err(|e| format!("initial pose: {e}"))?;
                 let values: Values = [(X(0), start)].into_iter().collect();
                 self.isam
                     .update(vec![prior], &values, &[])
                     .map_err(|e| e.to_string())?;
             }
-            Err(_) => self
+            None => self
                 .isam
                 .add_fixed(X(0), start)
                 .map_err(|e| e.to_string())?,
@@ -271,6 +252,7 @@ impl Isam2Estimator {
         Ok(Setup {
             motion,
             sensing,
+            sensor_kind: stream.sensor.kind,
             max_range: stream.sensor.max_range,
         })
     }
@@ -503,10 +485,15 @@ impl Isam2Estimator {
     fn try_step(&mut self, step: &Step) -> Result<(), String> {
         let setup = self.setup.clone()?;
         let previous = self.current_pose()?;
-        let (predicted, _, motion_cov) = compound(&setup.motion, &previous, &step.controls);
-        let motion_cov = motion_cov + Matrix3::identity() * self.config.motion_variance_floor;
-        let motion_noise =
-            Gaussian::from_covariance(motion_cov).map_err(|e| format!("motion covariance: {e}"))?;
+        let k = self.pose + 1;
+        let step_factor = stream_graph::step_factor(
+            &setup.motion,
+            &previous,
+            k,
+            &step.controls,
+            &self.config.stream_graph,
+        )?;
+        let (predicted, motion_cov) = (step_factor.predicted, step_factor.covariance);
         let z = previous.between(&predicted);
         let mut view = View {
             pose: &predicted,
@@ -516,14 +503,12 @@ impl Isam2Estimator {
         };
         let candidates = self.candidates(&setup, &view, &step.observations);
         view.candidates = &candidates;
-        let k = self.pose + 1;
         let mut values: Values = [(X(k), Value::Pose2(predicted))].into_iter().collect();
-        let mut factors: Vec<Box<dyn GraphFactor>> = vec![Box::new(BinaryFactor::new(
-            X(self.pose),
-            X(k),
-            Between::new(z),
-            motion_noise,
-        ))];
+        let mut factors: Vec<Box<dyn GraphFactor>> = vec![
+            from_kind(&step_factor.factor, None)
+                .map_err(|e| format!("step {k}: motion noise: {e}"))?,
+        ];
+        let sensor_information = *setup.sensing.noise().information();
         let mut new_landmarks = Vec::new();
         let mut chosen = Vec::with_capacity(step.observations.len());
         let next_landmark = self.next_landmark;
@@ -540,7 +525,14 @@ impl Isam2Estimator {
                 values.insert(L(id), Value::Point2(l));
                 new_landmarks.push(id);
             }
-            factors.push(sensor_factor(&setup.sensing, k, id, &obs.z));
+            let kind = stream_graph::observation_factor(
+                setup.sensor_kind,
+                k,
+                id,
+                &obs.z,
+                sensor_information,
+            );
+            factors.push(from_kind(&kind, None).map_err(|e| format!("sensor noise: {e}"))?);
             chosen[slot] = Some(id);
         }
         let result = match self.isam.update(factors, &values, &[]) {
