@@ -1,7 +1,10 @@
 //! The online estimator interface that iSAM2, FastSLAM and EKF-SLAM share.
 
+use crate::error::InvalidData;
 use crate::stream::{Step, Stream};
 use diptych_geometry::Se2;
+use diptych_models::NoiseError;
+use diptych_models::motion::MotionError;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
@@ -45,12 +48,46 @@ pub struct EstimatorError {
     pub message: String,
 }
 
+/// Why an estimator cannot run on a stream: found by
+/// [`OnlineEstimator::reset`] (or a constructor that takes a stream), before
+/// any step.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetupError {
+    /// A setting of the estimator is out of range.
+    #[error("invalid configuration: {0}")]
+    Config(String),
+    /// The stream breaks an invariant ([`Stream::validate`]).
+    #[error(transparent)]
+    InvalidStream(#[from] InvalidData),
+    /// The stream's motion parameters are rejected by the motion model.
+    #[error("motion model: {0}")]
+    Motion(#[from] MotionError),
+    /// The stream's sensor covariance is not a valid Gaussian.
+    #[error("sensor noise: {0}")]
+    Noise(#[from] NoiseError),
+    /// The stream's sensor geometry is unusable.
+    #[error("sensor: {0}")]
+    Sensor(String),
+    /// The estimator could not be initialised on the stream's first pose.
+    #[error("initial pose: {0}")]
+    Initialisation(String),
+}
+
 /// An estimator that consumes a [`Stream`] step by step.
+///
+/// The lifecycle is the same for every estimator: [`OnlineEstimator::reset`]
+/// builds the motion and sensor models from the stream (never keeping those
+/// of an earlier stream) and starts at its initial pose, or says why it
+/// cannot; [`OnlineEstimator::step`] processes one step, and a step before
+/// a successful reset, or with a control the stream's motion model does not
+/// interpret, is an [`EstimatorError`], never a silent no-op.
 pub trait OnlineEstimator {
     /// Short name used in reports ("isam2", "fastslam2", "ekf").
     fn name(&self) -> &str;
-    /// Starts from a stream's initial pose, motion model and sensor.
-    fn reset(&mut self, stream: &Stream);
+    /// Starts from a stream's initial pose, motion model and sensor. On
+    /// error the estimator holds no stream: every step is an error until a
+    /// reset succeeds.
+    fn reset(&mut self, stream: &Stream) -> Result<(), SetupError>;
     /// Processes one step: its controls, then its observations.
     fn step(&mut self, step: &Step) -> Result<(), EstimatorError>;
     /// The current estimate.

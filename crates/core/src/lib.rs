@@ -24,7 +24,7 @@ pub mod stream;
 pub mod stream_graph;
 
 pub use error::InvalidData;
-pub use estimator::{Estimate, EstimatorError, OnlineEstimator, ParticleState};
+pub use estimator::{Estimate, EstimatorError, OnlineEstimator, ParticleState, SetupError};
 pub use graph::{Factor, FactorKind, PoseGraph, Value, VarId};
 pub use graph_ops::{GraphSummary, initialise_by_chaining, summarise};
 pub use stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};

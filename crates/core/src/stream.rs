@@ -144,16 +144,6 @@ pub struct Stream {
 }
 
 impl StreamMotion {
-    /// Whether `control` is of the kind this motion model interprets.
-    pub fn accepts(&self, control: &Control) -> bool {
-        matches!(
-            (self, control),
-            (StreamMotion::Odometry, Control::Odometry { .. })
-                | (StreamMotion::Velocity { .. }, Control::Velocity { .. })
-                | (StreamMotion::Ackermann { .. }, Control::Ackermann { .. })
-        )
-    }
-
     fn parameters(&self) -> Vec<f64> {
         match *self {
             StreamMotion::Odometry => Vec::new(),
@@ -210,8 +200,9 @@ fn pose_finite(pose: &Se2) -> bool {
 }
 
 impl Stream {
-    /// Checks the stream's invariants: every number finite, every control
-    /// of the kind [`Stream::motion`] interprets with a non-negative `dt`,
+    /// Checks the stream's invariants: every number finite, motion
+    /// parameters the model accepts, every control of the kind
+    /// [`Stream::motion`] interprets with a non-negative `dt`,
     /// step times non-decreasing from [`Stream::initial_time`], sensor limits
     /// ordered, and ground truth sized to the steps (`poses` empty or
     /// `steps + 1` long, `associations` empty or one entry per observation).
@@ -232,6 +223,7 @@ impl Stream {
         if !all_finite(self.motion.parameters().iter()) {
             return Err("motion parameters are not finite".into());
         }
+        let model = self.motion.model().map_err(|e| e.to_string())?;
         let s = &self.sensor;
         if !all_finite(
             s.covariance
@@ -249,12 +241,10 @@ impl Stream {
                 return Err(format!("step {n}: time {} is before {previous}", step.time));
             }
             previous = step.time;
+            model
+                .check_controls(&step.controls)
+                .map_err(|e| format!("step {n}: {e}"))?;
             for control in &step.controls {
-                if !self.motion.accepts(control) {
-                    return Err(format!(
-                        "step {n}: control {control:?} does not match the motion model"
-                    ));
-                }
                 let (values, dt) = control_values(control);
                 if !all_finite(values.iter()) || dt.is_some_and(|dt| !dt.is_finite() || dt < 0.0) {
                     return Err(format!(

@@ -116,11 +116,9 @@ pub fn step_factor(
     controls: &[Control],
     options: &StreamGraphOptions,
 ) -> Result<StepFactor, String> {
-    if let Some(u) = controls.iter().find(|u| !model.accepts(u)) {
-        return Err(format!(
-            "step {k}: control {u:?} does not match the motion model"
-        ));
-    }
+    model
+        .check_controls(controls)
+        .map_err(|e| format!("step {k}: {e}"))?;
     let floor = Matrix3::from_diagonal(&Vector3::from(options.variance_floor));
     let (next, _, covariance) = compound(model, from, controls);
     let covariance = covariance + floor;

@@ -1,7 +1,9 @@
 //! The filter: prediction, update, augmentation and association.
 
 use crate::config::{Association, ConfigError, EkfConfig};
-use diptych_core::{Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream};
+use diptych_core::{
+    Estimate, EstimatorError, Observation, OnlineEstimator, SetupError, Step, Stream,
+};
 use diptych_geometry::Se2;
 use diptych_models::world::{
     covariance_to_tangent, covariance_to_world, motion_jacobian_to_world, to_world_jacobian,
@@ -19,13 +21,13 @@ const INITIAL_LANDMARK_CAPACITY: usize = 16;
 /// EKF-SLAM over a [`Stream`]; see the crate documentation for the state,
 /// conventions and costs.
 ///
-/// Call [`OnlineEstimator::reset`] with a stream before stepping it; a
-/// stream whose motion parameters or sensor covariance are invalid makes
-/// every later [`OnlineEstimator::step`] return an error.
+/// Call [`OnlineEstimator::reset`] with a stream before stepping it; it
+/// rejects a stream whose motion parameters or sensor covariance are
+/// invalid, and a step before a successful reset is an error.
 #[derive(Clone, Debug)]
 pub struct EkfSlam {
     config: EkfConfig,
-    filter: Option<Result<Filter, String>>,
+    filter: Option<Filter>,
 }
 
 /// The running filter for one stream.
@@ -95,7 +97,7 @@ impl EkfSlam {
     }
 
     fn running(&self) -> Option<&Filter> {
-        self.filter.as_ref().and_then(|f| f.as_ref().ok())
+        self.filter.as_ref()
     }
 
     /// The landmark id given to each observation of each step so far (`None`
@@ -126,17 +128,18 @@ impl OnlineEstimator for EkfSlam {
         "ekf"
     }
 
-    fn reset(&mut self, stream: &Stream) {
-        self.filter = Some(Filter::new(stream));
+    fn reset(&mut self, stream: &Stream) -> Result<(), SetupError> {
+        self.filter = None;
+        self.filter = Some(Filter::new(stream)?);
+        Ok(())
     }
 
     fn step(&mut self, step: &Step) -> Result<(), EstimatorError> {
         let config = self.config;
-        let filter = match self.filter.as_mut() {
-            None => Err("step before reset".to_string()),
-            Some(Err(message)) => Err(message.clone()),
-            Some(Ok(filter)) => Ok(filter),
-        };
+        let filter = self
+            .filter
+            .as_mut()
+            .ok_or_else(|| "step before reset".to_string());
         let index = filter.as_ref().map_or(1, |f| f.associations.len() + 1);
         filter
             .and_then(|f| f.step(step, &config.association))
@@ -154,15 +157,10 @@ impl OnlineEstimator for EkfSlam {
 }
 
 impl Filter {
-    fn new(stream: &Stream) -> Result<Self, String> {
-        let motion = stream
-            .motion
-            .model()
-            .map_err(|e| format!("motion model: {e}"))?;
-        let sensor = stream
-            .sensor
-            .model()
-            .map_err(|e| format!("sensor noise: {e}"))?;
+    fn new(stream: &Stream) -> Result<Self, SetupError> {
+        let motion = stream.motion.model()?;
+        let sensor = stream.sensor.model()?;
+        stream.validate()?;
         let pose = stream.initial_pose;
         let capacity = POSE + 2 * INITIAL_LANDMARK_CAPACITY;
         let mut storage = DMatrix::zeros(capacity, capacity);
@@ -252,11 +250,9 @@ impl Filter {
     /// rows/columns of the cross covariance only, O(K):
     /// `Sigma_pp <- G Sigma_pp G^T + Q`, `Sigma_pm <- G Sigma_pm`.
     fn predict(&mut self, control: &Control) -> Result<(), String> {
-        if !self.motion.accepts(control) {
-            return Err(format!(
-                "control {control:?} does not match the stream's motion model"
-            ));
-        }
+        self.motion
+            .check_controls(std::slice::from_ref(control))
+            .map_err(|e| e.to_string())?;
         let pose = self.pose();
         let next = self.motion.predict(&pose, control);
         let f = self.motion.jacobian_pose(&pose, control);

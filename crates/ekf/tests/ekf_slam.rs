@@ -12,7 +12,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 fn run(config: EkfConfig, stream: &Stream) -> EkfSlam {
     let mut ekf = EkfSlam::new(config).expect("valid config");
-    ekf.reset(stream);
+    ekf.reset(stream).expect("reset");
     for step in &stream.steps {
         ekf.step(step).expect("step");
     }
@@ -139,7 +139,7 @@ fn assert_symmetric_psd(ekf: &EkfSlam, step: usize) {
 fn covariance_stays_symmetric_positive_semidefinite() {
     let stream = World::loop_world().simulate(5);
     let mut ekf = EkfSlam::new(ml(true)).expect("valid config");
-    ekf.reset(&stream);
+    ekf.reset(&stream).expect("reset");
     for (k, step) in stream.steps.iter().enumerate() {
         ekf.step(step).expect("step");
         assert_symmetric_psd(&ekf, k + 1);
@@ -250,7 +250,7 @@ fn bad_input_gives_typed_errors() {
     let stream = World::loop_world().simulate(7);
     let mut ekf = EkfSlam::new(EkfConfig::known()).expect("valid config");
     assert!(ekf.step(&stream.steps[0]).is_err(), "step before reset");
-    ekf.reset(&stream);
+    ekf.reset(&stream).expect("reset");
     let wrong_control = Step {
         looked: true,
         time: 1.0,
@@ -273,10 +273,10 @@ fn bad_input_gives_typed_errors() {
     assert!(ekf.step(&not_finite).is_err());
     let mut bad_sensor = stream.clone();
     bad_sensor.sensor.covariance[(0, 0)] = -1.0;
-    ekf.reset(&bad_sensor);
+    ekf.reset(&bad_sensor).expect("reset");
     assert!(ekf.step(&stream.steps[0]).is_err());
     assert_eq!(ekf.estimate().trajectory.len(), 0);
-    ekf.reset(&stream);
+    ekf.reset(&stream).expect("reset");
     ekf.step(&stream.steps[0]).expect("a fresh reset recovers");
     let negative = EkfConfig {
         association: Association::Known { gate: Some(-1.0) },

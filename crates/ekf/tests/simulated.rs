@@ -9,7 +9,7 @@ use diptych_ekf::{EkfConfig, EkfSlam};
 /// Position errors of the filtered trajectory against the truth.
 fn position_errors(config: EkfConfig, stream: &Stream) -> Vec<f64> {
     let mut ekf = EkfSlam::new(config).expect("valid config");
-    ekf.reset(stream);
+    ekf.reset(stream).expect("reset");
     for step in &stream.steps {
         ekf.step(step).expect("step");
     }

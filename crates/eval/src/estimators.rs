@@ -308,6 +308,6 @@ pub fn online_estimator(
             Box::new(EkfSlam::new(config).map_err(|e| setup(e.to_string()))?)
         }
     };
-    estimator.reset(stream);
+    estimator.reset(stream).map_err(|e| setup(e.to_string()))?;
     Ok(Some(estimator))
 }

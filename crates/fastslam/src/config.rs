@@ -1,7 +1,7 @@
 //! Configuration of the filter, and its errors.
 
 use crate::resample::ResamplingScheme;
-use diptych_models::{NoiseError, motion::MotionError};
+use diptych_core::SetupError;
 use serde::{Deserialize, Serialize};
 
 /// Which FastSLAM.
@@ -146,8 +146,8 @@ impl FastSlamConfig {
     }
 
     /// Checks every setting; the filter refuses a config that fails.
-    pub fn validate(&self) -> Result<(), FastSlamError> {
-        let bad = |what: &str| Err(FastSlamError::Config(what.to_string()));
+    pub fn validate(&self) -> Result<(), SetupError> {
+        let bad = |what: &str| Err(SetupError::Config(what.to_string()));
         if self.particles == 0 {
             return bad("particles must be at least 1");
         }
@@ -174,21 +174,4 @@ impl FastSlamConfig {
         }
         Ok(())
     }
-}
-
-/// Why a filter cannot be built.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum FastSlamError {
-    /// A setting is out of range.
-    #[error("invalid FastSLAM config: {0}")]
-    Config(String),
-    /// The stream's sensor covariance is not a valid Gaussian.
-    #[error("sensor noise: {0}")]
-    Noise(#[from] NoiseError),
-    /// The stream's motion parameters are rejected by the motion model.
-    #[error("motion model: {0}")]
-    Motion(#[from] MotionError),
-    /// The stream's sensor geometry is unusable.
-    #[error("sensor: {0}")]
-    Sensor(String),
 }

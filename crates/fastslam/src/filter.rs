@@ -1,18 +1,18 @@
 //! The particle filter: parallel particle updates, adaptive resampling and
 //! the estimate.
 
-use crate::config::{AssociationRule, FastSlamConfig, FastSlamError, FastSlamVersion};
+use crate::config::{AssociationRule, FastSlamConfig, FastSlamVersion};
 use crate::map::LandmarkMap;
-use crate::models::{SensorModel, StreamMotionModel, motion_model, sensor_model};
+use crate::models::{SensorModel, motion_model, sensor_model};
 use crate::particle::{Particle, StepContext};
 use crate::path::{Path, distinct_ancestors};
 use crate::resample::{effective_sample_size, normalize_log_weights, resample};
 use crate::view::Sector;
 use diptych_core::{
-    Estimate, EstimatorError, OnlineEstimator, ParticleState, Sensor, Step, Stream,
+    Estimate, EstimatorError, OnlineEstimator, ParticleState, Sensor, SetupError, Step, Stream,
 };
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{AnyMotionModel, MeasurementModel, compound};
+use diptych_models::{AnyMotionModel, compound};
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -28,11 +28,14 @@ use std::cell::OnceCell;
 /// bit-identical for any number of threads; resampling draws from the
 /// stream `(seed, step, N)`.
 #[derive(Clone, Debug)]
-pub struct FastSlam<M = AnyMotionModel, S = SensorModel> {
+pub struct FastSlam {
     config: FastSlamConfig,
-    motion: M,
-    measurement: S,
+    motion: AnyMotionModel,
+    measurement: SensorModel,
     sensor: Sensor,
+    /// Whether the last reset (or the constructor) succeeded; a step of a
+    /// filter whose reset failed is an error.
+    ready: bool,
     particles: Vec<Particle>,
     steps_done: usize,
     neff_history: Vec<f64>,
@@ -118,9 +121,10 @@ impl Posterior {
 impl FastSlam {
     /// A filter for `stream`: the motion model from [`Stream::motion`], the
     /// measurement model from [`Stream::sensor`], particles at the initial pose.
-    pub fn from_stream(config: FastSlamConfig, stream: &Stream) -> Result<Self, FastSlamError> {
+    pub fn from_stream(config: FastSlamConfig, stream: &Stream) -> Result<Self, SetupError> {
         let motion = motion_model(&stream.motion)?;
         let measurement = sensor_model(&stream.sensor)?;
+        stream.validate()?;
         Self::with_models(
             config,
             motion,
@@ -129,22 +133,17 @@ impl FastSlam {
             stream.initial_pose,
         )
     }
-}
 
-impl<M, S> FastSlam<M, S>
-where
-    M: StreamMotionModel,
-    S: MeasurementModel<3, 2, 2, Pose = Se2>,
-{
     /// A filter on given models; `sensor` supplies the range and field of
-    /// view used by negative evidence.
+    /// view used by negative evidence. A later [`OnlineEstimator::reset`]
+    /// replaces the models by those of its stream, as for every estimator.
     pub fn with_models(
         config: FastSlamConfig,
-        motion: M,
-        measurement: S,
+        motion: AnyMotionModel,
+        measurement: SensorModel,
         sensor: Sensor,
         initial_pose: Se2,
-    ) -> Result<Self, FastSlamError> {
+    ) -> Result<Self, SetupError> {
         config.validate()?;
         let name = match config.version {
             FastSlamVersion::V1 => "fastslam1",
@@ -155,6 +154,7 @@ where
             motion,
             measurement,
             sensor,
+            ready: true,
             particles: Vec::new(),
             steps_done: 0,
             neff_history: Vec::new(),
@@ -270,8 +270,11 @@ where
         self.check_step(step)?;
         let step_index = self.steps_done as u64 + 1;
         let seed = self.config.seed;
-        let shared_increment =
-            self.config.version == FastSlamVersion::V2 && self.motion.is_pose_independent();
+        // Every stream motion model right-composes a body-frame increment
+        // of the control alone (pose Jacobian `Ad(increment^-1)`, a
+        // control-only covariance), so FastSLAM 2.0 compounds a step's
+        // controls once from the identity for every particle.
+        let shared_increment = self.config.version == FastSlamVersion::V2;
         let ctx = StepContext {
             motion: &self.motion,
             measurement: &self.measurement,
@@ -342,11 +345,12 @@ where
             step: self.steps_done + 1,
             message,
         };
-        if let Some(u) = step.controls.iter().find(|u| !self.motion.accepts(u)) {
-            return Err(error(format!(
-                "control {u:?} does not match the motion model"
-            )));
+        if !self.ready {
+            return Err(error("step before a successful reset".to_string()));
         }
+        self.motion
+            .check_controls(&step.controls)
+            .map_err(|e| error(e.to_string()))?;
         if let Some(o) = step
             .observations
             .iter()
@@ -452,11 +456,7 @@ fn splitmix64(x: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-impl<M, S> OnlineEstimator for FastSlam<M, S>
-where
-    M: StreamMotionModel,
-    S: MeasurementModel<3, 2, 2, Pose = Se2>,
-{
+impl OnlineEstimator for FastSlam {
     fn name(&self) -> &str {
         &self.name
     }
@@ -464,9 +464,15 @@ where
     /// Restarts at the stream's initial pose with the stream's sensor
     /// geometry; the models given at construction are kept (build a new
     /// filter with [`FastSlam::from_stream`] for another kind of stream).
-    fn reset(&mut self, stream: &Stream) {
+    fn reset(&mut self, stream: &Stream) -> Result<(), SetupError> {
+        self.ready = false;
+        self.motion = motion_model(&stream.motion)?;
+        self.measurement = sensor_model(&stream.sensor)?;
+        stream.validate()?;
         self.sensor = stream.sensor;
         self.restart(stream.initial_pose);
+        self.ready = true;
+        Ok(())
     }
 
     fn step(&mut self, step: &Step) -> Result<(), EstimatorError> {

@@ -41,11 +41,11 @@ pub mod summary;
 pub mod view;
 
 pub use config::{
-    AssociationRule, ExclusionSolver, FastSlamConfig, FastSlamError, FastSlamVersion, LogOddsConfig,
+    AssociationRule, ExclusionSolver, FastSlamConfig, FastSlamVersion, LogOddsConfig,
 };
 pub use filter::{FastSlam, WeightCollapse};
 pub use map::{Landmark, LandmarkMap};
-pub use models::{SensorModel, StreamMotionModel};
+pub use models::SensorModel;
 pub use particle::Particle;
 pub use path::Path;
 pub use resample::ResamplingScheme;

@@ -11,12 +11,11 @@
 use crate::association::{self, Candidate, Choice};
 use crate::config::{AssociationRule, ExclusionSolver, FastSlamConfig, FastSlamVersion};
 use crate::map::{Landmark, LandmarkMap};
-use crate::models::StreamMotionModel;
 use crate::path::Path;
 use crate::view::Sector;
 use diptych_core::{Observation, Step};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{MeasurementModel, compound};
+use diptych_models::{Control, MeasurementModel, MotionModel, compound};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
@@ -102,7 +101,7 @@ impl Particle {
         rng: &mut R,
     ) -> f64
     where
-        M: StreamMotionModel,
+        M: MotionModel<Control = Control>,
         S: MeasurementModel<3, 2, 2, Pose = Se2>,
         R: Rng + ?Sized,
     {
@@ -138,7 +137,7 @@ impl Particle {
         rng: &mut R,
     ) -> f64
     where
-        M: StreamMotionModel,
+        M: MotionModel<Control = Control>,
         S: MeasurementModel<3, 2, 2, Pose = Se2>,
         R: Rng + ?Sized,
     {

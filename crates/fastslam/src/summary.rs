@@ -2,10 +2,8 @@
 //! error figures where the stream has ground truth.
 
 use crate::filter::{FastSlam, WeightCollapse};
-use crate::models::StreamMotionModel;
 use diptych_core::{EstimatorError, GroundTruth, OnlineEstimator, Stream};
 use diptych_geometry::Se2;
-use diptych_models::MeasurementModel;
 use nalgebra::{Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -45,16 +43,16 @@ pub struct RunSummary {
 
 /// Resets `filter` to `stream` and runs every step, calling
 /// `progress(done, total)` after each one.
-pub fn run<M, S>(
-    filter: &mut FastSlam<M, S>,
+pub fn run(
+    filter: &mut FastSlam,
     stream: &Stream,
     mut progress: impl FnMut(usize, usize),
-) -> Result<RunSummary, EstimatorError>
-where
-    M: StreamMotionModel,
-    S: MeasurementModel<3, 2, 2, Pose = Se2>,
-{
-    filter.reset(stream);
+) -> Result<RunSummary, EstimatorError> {
+    filter.reset(stream).map_err(|e| EstimatorError {
+        estimator: filter.name().to_string(),
+        step: 0,
+        message: e.to_string(),
+    })?;
     let total = stream.steps.len();
     let start = Instant::now();
     for (k, step) in stream.steps.iter().enumerate() {

@@ -1,8 +1,8 @@
 //! Bad input gives typed errors.
 
-use diptych_core::{OnlineEstimator, StreamMotion};
+use diptych_core::{OnlineEstimator, SetupError, StreamMotion};
 use diptych_datasets::simulator::{ControlKind, SimConfig, simulate};
-use diptych_fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamError};
+use diptych_fastslam::{AssociationRule, FastSlam, FastSlamConfig};
 
 #[test]
 fn invalid_configs_and_sensors_are_rejected() {
@@ -13,13 +13,13 @@ fn invalid_configs_and_sensors_are_rejected() {
     };
     assert!(matches!(
         FastSlam::from_stream(zero, &stream),
-        Err(FastSlamError::Config(_))
+        Err(SetupError::Config(_))
     ));
     let mut bad_sensor = stream.clone();
     bad_sensor.sensor.covariance[(0, 0)] = -1.0;
     assert!(matches!(
         FastSlam::from_stream(FastSlamConfig::default(), &bad_sensor),
-        Err(FastSlamError::Noise(_))
+        Err(SetupError::Noise(_))
     ));
     let mut bad_motion = stream.clone();
     bad_motion.motion = StreamMotion::Velocity {
@@ -27,7 +27,7 @@ fn invalid_configs_and_sensors_are_rejected() {
     };
     assert!(matches!(
         FastSlam::from_stream(FastSlamConfig::default(), &bad_motion),
-        Err(FastSlamError::Motion(_))
+        Err(SetupError::Motion(_))
     ));
 }
 

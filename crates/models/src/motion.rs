@@ -67,6 +67,14 @@ pub enum MotionError {
     /// A parameter that must be strictly positive is not.
     #[error("motion model parameter `{0}` must be strictly positive")]
     NotPositive(&'static str),
+    /// A control of a kind the model does not interpret.
+    #[error("control {control} does not match the motion model {model}")]
+    Mismatch {
+        /// The control, as printed by `Debug`.
+        control: String,
+        /// The model, as printed by `Debug`.
+        model: String,
+    },
 }
 
 fn check_finite(value: f64, name: &'static str) -> Result<f64, MotionError> {
@@ -540,6 +548,19 @@ impl AnyMotionModel {
     /// Whether `u` is of the kind this model consumes.
     pub fn accepts(&self, u: &Control) -> bool {
         !matches!(self.pair(u), Matched::Mismatch)
+    }
+
+    /// An error naming the first of `controls` this model does not consume.
+    /// Every estimator checks a step's controls with it before predicting,
+    /// so a mismatched control is an error, never a pose left unchanged.
+    pub fn check_controls(&self, controls: &[Control]) -> Result<(), MotionError> {
+        match controls.iter().find(|u| !self.accepts(u)) {
+            Some(u) => Err(MotionError::Mismatch {
+                control: format!("{u:?}"),
+                model: format!("{self:?}"),
+            }),
+            None => Ok(()),
+        }
     }
 
     fn pair(&self, u: &Control) -> Matched<'_> {

@@ -30,7 +30,7 @@ fn batch_and_isam2_costs(stream: &Stream) -> (f64, f64) {
         params: Isam2Params::exact(),
         ..Isam2EstimatorConfig::default()
     });
-    isam2.reset(stream);
+    isam2.reset(stream).expect("reset");
     for step in &stream.steps {
         isam2.step(step).expect("iSAM2 step");
     }

@@ -71,7 +71,7 @@ fn the_estimators_pose_covariance_is_taken_at_the_estimate() {
         landmark_covariances: false,
         ..Isam2EstimatorConfig::default()
     });
-    estimator.reset(&stream);
+    estimator.reset(&stream).expect("reset");
     let mut moved = 0;
     for step in &stream.steps {
         estimator.step(step).expect("step");

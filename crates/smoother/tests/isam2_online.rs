@@ -9,7 +9,7 @@ use nalgebra::{Matrix2, Vector2};
 /// Runs `stream` through a fresh estimator; returns it.
 fn run(stream: &Stream, config: Isam2EstimatorConfig) -> Isam2Estimator {
     let mut estimator = Isam2Estimator::new(config);
-    estimator.reset(stream);
+    estimator.reset(stream).expect("reset");
     for step in &stream.steps {
         estimator.step(step).expect("step");
     }
@@ -185,7 +185,7 @@ fn pairwise_marginals_from_checkpoints_equal_the_joint_marginals() {
     // The first lap, its loop closure and relinearisations included.
     stream.steps.truncate(320);
     let mut estimator = Isam2Estimator::new(Isam2EstimatorConfig::default());
-    estimator.reset(&stream);
+    estimator.reset(&stream).expect("reset");
     let mut cache = GatingCache::new();
     let (mut walked_cached, mut walked_fresh, mut compared) = (0, 0, 0);
     for (k, step) in stream.steps.iter().enumerate() {

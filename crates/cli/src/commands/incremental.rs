@@ -178,7 +178,9 @@ fn run_pass(
     quiet: bool,
     csv: &mut String,
 ) -> Result<Pass, CliError> {
-    estimator.reset(stream);
+    estimator
+        .reset(stream)
+        .map_err(|e| CliError::Message(format!("{name}: {e}")))?;
     let bar = progress_bar(stream.steps.len() as u64, "isam2", quiet);
     bar.enable_steady_tick(Duration::from_millis(250));
     let mut times = Vec::with_capacity(stream.steps.len());

@@ -12,13 +12,14 @@
 //! ([`stream_graph::observation_factor`]). New landmarks are initialised by
 //! the inverse measurement model from the predicted pose.
 
-use super::{GatingCache, Isam2, Isam2Params, UpdateResult};
+use super::{GatingCache, Isam2, Isam2Error, Isam2Params, UpdateResult};
 use crate::factor::GraphFactor;
 use crate::factors::from_kind;
 use crate::values::{L, Values, X};
 use diptych_core::stream_graph::{self, StreamGraphOptions};
 use diptych_core::{
-    Estimate, EstimatorError, Observation, OnlineEstimator, SensorKind, Step, Stream, Value, VarId,
+    Estimate, EstimatorError, Observation, OnlineEstimator, SensorKind, SetupError, Step, Stream,
+    Value, VarId,
 };
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{AnyMotionModel, AnySensorModel, MeasurementModel};
@@ -112,7 +113,7 @@ struct View<'a> {
 pub struct Isam2Estimator {
     config: Isam2EstimatorConfig,
     isam: Isam2,
-    setup: Result<Setup, String>,
+    setup: Option<Setup>,
     /// Index of the newest pose.
     pose: u64,
     landmarks: BTreeSet<u64>,
@@ -137,7 +138,7 @@ impl Isam2Estimator {
         Self {
             config,
             isam: Isam2::new(config.params),
-            setup: Err("not reset with a stream".into()),
+            setup: None,
             pose: 0,
             landmarks: BTreeSet::new(),
             next_landmark: 0,
@@ -226,28 +227,21 @@ impl Isam2Estimator {
         }
     }
 
-    fn start(&mut self, stream: &Stream) -> Result<Setup, String> {
-        let motion = stream
-            .motion
-            .model()
-            .map_err(|e| format!("motion model: {e}"))?;
-        let sensing = stream
-            .sensor
-            .model()
-            .map_err(|e| format!("sensor noise: {e}"))?;
+    fn start(&mut self, stream: &Stream) -> Result<Setup, SetupError> {
+        let motion = stream.motion.model()?;
+        let sensing = stream.sensor.model()?;
+        stream.validate()?;
         let start = Value::Pose2(stream.initial_pose);
+        let initialisation = |e: Isam2Error| SetupError::Initialisation(e.to_string());
         match stream_graph::pose_zero_prior(stream) {
             Some(prior) => {
-                let prior = from_kind(&prior, None).map_err(|e| format!("initial pose: {e}"))?;
+                let prior = from_kind(&prior, None)?;
                 let values: Values = [(X(0), start)].into_iter().collect();
                 self.isam
                     .update(vec![prior], &values, &[])
-                    .map_err(|e| e.to_string())?;
+                    .map_err(initialisation)?;
             }
-            None => self
-                .isam
-                .add_fixed(X(0), start)
-                .map_err(|e| e.to_string())?,
+            None => self.isam.add_fixed(X(0), start).map_err(initialisation)?,
         }
         Ok(Setup {
             motion,
@@ -483,7 +477,7 @@ impl Isam2Estimator {
     }
 
     fn try_step(&mut self, step: &Step) -> Result<(), String> {
-        let setup = self.setup.clone()?;
+        let setup = self.setup.ok_or("step before reset")?;
         let previous = self.current_pose()?;
         let k = self.pose + 1;
         let step_factor = stream_graph::step_factor(
@@ -556,7 +550,7 @@ impl OnlineEstimator for Isam2Estimator {
         "isam2"
     }
 
-    fn reset(&mut self, stream: &Stream) {
+    fn reset(&mut self, stream: &Stream) -> Result<(), SetupError> {
         self.isam = Isam2::new(self.config.params);
         self.pose = 0;
         self.landmarks.clear();
@@ -566,7 +560,9 @@ impl OnlineEstimator for Isam2Estimator {
         self.landmark_covariances.clear();
         self.pose_marginal = OnceCell::new();
         self.gating.clear();
-        self.setup = self.start(stream);
+        self.setup = None;
+        self.setup = Some(self.start(stream)?);
+        Ok(())
     }
 
     fn step(&mut self, step: &Step) -> Result<(), EstimatorError> {
