@@ -44,6 +44,7 @@ pub mod resources;
 pub mod results;
 pub mod rpe;
 pub mod runner;
+pub mod scoring;
 pub mod source;
 
 pub use align::{AlignmentMode, Similarity, umeyama};
@@ -70,6 +71,7 @@ pub use resources::{
 pub use results::{BatchStart, ComparisonResult, NeesOverTime, RunMetrics, RunRecord, RunStatus};
 pub use rpe::{Rpe, RpeDelta, rpe_se2, rpe_se3};
 pub use runner::{CompareConfig, Progress, ProgressEvent, relabel_stream, run_comparison};
+pub use scoring::{EstimateScore, ScoreSettings, pose_times, score_estimate};
 pub use source::StreamSource;
 
 /// Why a metric cannot be computed from its inputs.

@@ -1,0 +1,195 @@
+//! The batch smoother on a run: which landmark ids its graph uses (the
+//! relabelling policy) and which initial values it starts from (the warm
+//! start).
+
+use super::online::{OnlineOutcome, Produced};
+use crate::EvalError;
+use crate::estimators::{AssociationMode, EstimatorKind};
+use crate::results::{BatchStart, RunStatus, SolveSummary};
+use diptych_core::stream_graph::stream_to_pose_graph;
+use diptych_core::{PoseGraph, Stream, Value, VarId, initialise_by_chaining};
+use diptych_geometry::Se2;
+use diptych_smoother::{Problem, SolverOptions, Values, optimize};
+use std::time::{Duration, Instant};
+
+pub(super) fn smoother_error(e: impl std::fmt::Display) -> EvalError {
+    EvalError::Smoother(e.to_string())
+}
+
+/// Initial values of the stream's graph taken from an online estimate:
+/// its poses, its landmarks when `shared_ids` (their ids are the graph's:
+/// known association, or the graph built from this estimator's own
+/// associations), and every other landmark from its first observation at
+/// the estimated poses. `None` if the trajectory does not cover every pose.
+fn warm_start(graph: &PoseGraph, outcome: &OnlineOutcome, shared_ids: bool) -> Option<Values> {
+    let poses = graph
+        .values
+        .keys()
+        .filter(|k| matches!(k, VarId::Pose(_)))
+        .count();
+    if outcome.trajectory.len() != poses {
+        return None;
+    }
+    let mut warm = graph.clone();
+    warm.values.retain(|k, _| !matches!(k, VarId::Landmark(_)));
+    for (k, pose) in (0u64..).zip(&outcome.trajectory) {
+        warm.values.insert(VarId::Pose(k), Value::Pose2(*pose));
+    }
+    if shared_ids {
+        for (id, p) in &outcome.landmarks {
+            if graph.values.contains_key(&VarId::Landmark(*id)) {
+                warm.values.insert(VarId::Landmark(*id), Value::Point2(*p));
+            }
+        }
+    }
+    initialise_by_chaining(&mut warm)
+        .uninitialised
+        .is_empty()
+        .then(|| warm.values.into_iter().collect())
+}
+
+/// `stream` with each observation's landmark id replaced by the one an
+/// estimator chose for it (`chosen[k][i]` for observation `i` of step `k`,
+/// `None` where it ignored the observation), or `None` if `chosen` does not
+/// have one entry per observation of every step. Run with known
+/// association, the relabelled stream gives an estimator the graph its own
+/// association built (the batch smoother's graph under maximum-likelihood
+/// association; iSAM2's known-association replay).
+pub fn relabel_stream(stream: &Stream, chosen: &[Vec<Option<u64>>]) -> Option<Stream> {
+    if chosen.len() != stream.steps.len()
+        || stream
+            .steps
+            .iter()
+            .zip(chosen)
+            .any(|(step, ids)| step.observations.len() != ids.len())
+    {
+        return None;
+    }
+    let mut relabelled = stream.clone();
+    for (step, ids) in relabelled.steps.iter_mut().zip(chosen) {
+        for (observation, id) in step.observations.iter_mut().zip(ids) {
+            observation.landmark = *id;
+        }
+    }
+    Some(relabelled)
+}
+
+/// The stream with the landmark ids that the completed iSAM2 run of
+/// `online` gave its observations ([`relabel_stream`]), or `None` if there
+/// is no such run or its associations do not cover the stream.
+fn relabelled_by_isam2(stream: &Stream, online: &[Produced]) -> Option<Stream> {
+    let chosen = online
+        .iter()
+        .find(|p| p.kind == EstimatorKind::Isam2 && p.outcome.status == RunStatus::Completed)?
+        .outcome
+        .associations
+        .as_ref()?;
+    relabel_stream(stream, chosen)
+}
+
+/// Where the batch solve starts: the cheapest (in `problem`, the graph's
+/// problem at its own initial values) of the dead-reckoned values and a
+/// warm start ([`warm_start`]) from each completed online estimate in
+/// `online`; ties go to the earlier candidate, dead reckoning first. An
+/// estimate's landmarks are used when its ids are the graph's: under known
+/// association, and for iSAM2 when the graph was built from its
+/// associations (`relabelled`). Returns the start, the dead-reckoning cost
+/// and the values to set (`None`: keep the dead-reckoned ones).
+pub(super) fn cheapest_start(
+    graph: &PoseGraph,
+    problem: &Problem,
+    online: &[Produced],
+    association: AssociationMode,
+    relabelled: bool,
+) -> Result<(BatchStart, f64, Option<Values>), EvalError> {
+    let dead_reckoning_cost = problem.cost().map_err(smoother_error)?;
+    let mut start = (BatchStart::DeadReckoning, dead_reckoning_cost, None);
+    for p in online
+        .iter()
+        .filter(|p| p.outcome.status == RunStatus::Completed)
+    {
+        let shared_ids =
+            association == AssociationMode::Known || (relabelled && p.kind == EstimatorKind::Isam2);
+        let Some(values) = warm_start(graph, &p.outcome, shared_ids) else {
+            continue;
+        };
+        if let Ok(cost) = problem.cost_at(&values)
+            && cost.is_finite()
+            && cost < start.1
+        {
+            start = (BatchStart::Estimate(p.kind), cost, Some(values));
+        }
+    }
+    Ok((start.0, dead_reckoning_cost, start.2))
+}
+
+/// The batch smoother on the stream's pose graph, started from
+/// [`cheapest_start`]. Under known association the graph's landmarks are
+/// the dataset's; under maximum-likelihood association they are those
+/// iSAM2 chose, when it completed the run ([`relabelled_by_isam2`]; the
+/// smoother does not associate by itself), and the dataset's otherwise. A
+/// solve longer than `time_limit` is marked timed out.
+pub(super) fn run_batch(
+    stream: &Stream,
+    online: &[Produced],
+    association: AssociationMode,
+    time_limit: Option<Duration>,
+) -> Result<(OnlineOutcome, SolveSummary), EvalError> {
+    let relabelled = match association {
+        AssociationMode::Known => None,
+        AssociationMode::MaximumLikelihood => relabelled_by_isam2(stream, online),
+    };
+    let graph = stream_to_pose_graph(relabelled.as_ref().unwrap_or(stream))?;
+    let mut problem = Problem::from_graph(&graph).map_err(smoother_error)?;
+    let (start, dead_reckoning_cost, values) =
+        cheapest_start(&graph, &problem, online, association, relabelled.is_some())?;
+    if let Some(values) = &values {
+        problem.set_values(values).map_err(smoother_error)?;
+    }
+    let started = Instant::now();
+    let report = optimize(&mut problem, &SolverOptions::default()).map_err(smoother_error)?;
+    let elapsed = started.elapsed();
+    let seconds = elapsed.as_secs_f64();
+    let status = if time_limit.is_some_and(|limit| elapsed > limit) {
+        RunStatus::TimedOut {
+            completed_steps: 0,
+            seconds,
+        }
+    } else {
+        RunStatus::Completed
+    };
+    let values = problem.values();
+    let trajectory = (0..=stream.steps.len() as u64)
+        .map(|k| {
+            values.pose2(VarId::Pose(k)).ok_or_else(|| {
+                EvalError::Smoother(format!("pose {k} is missing from the solution"))
+            })
+        })
+        .collect::<Result<Vec<Se2>, EvalError>>()?;
+    let landmarks = values
+        .iter()
+        .filter_map(|(key, value)| match (key, value) {
+            (VarId::Landmark(id), Value::Point2(p)) => Some((id, *p)),
+            _ => None,
+        })
+        .collect();
+    let completed = status == RunStatus::Completed;
+    let outcome = OnlineOutcome {
+        online: Vec::new(),
+        step_seconds: vec![seconds],
+        frames: Vec::new(),
+        trajectory: if completed { trajectory } else { Vec::new() },
+        landmarks: if completed { landmarks } else { Vec::new() },
+        associations: None,
+        status,
+    };
+    let solve = SolveSummary {
+        start,
+        dead_reckoning_cost,
+        initial_cost: report.initial_cost,
+        final_cost: report.final_cost,
+        iterations: report.iterations,
+        converged: report.converged,
+    };
+    Ok((outcome, solve))
+}

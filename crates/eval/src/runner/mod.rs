@@ -1,0 +1,221 @@
+//! The side-by-side runner: every chosen estimator on the same steps, Monte
+//! Carlo runs in parallel, metrics per estimator and run.
+//!
+//! Run `r` gets its stream from [`StreamSource::stream_for_run`] (seed
+//! `seed + r`); under [`AssociationMode::Known`] observations without a
+//! landmark id are then dropped. Every online estimator of the run consumes
+//! that same stream step by step (their own randomness is seeded with
+//! `seed + r` too), recording after each step the [`Snapshot`](crate::estimators::Snapshot) of its
+//! current pose and the step's wall-clock time; particle filters also keep
+//! their particles at the recorded steps of run 0 (a decimated set for the
+//! report's slider, and the steps just before and at the loop closure). The
+//! batch smoother then solves the whole stream's pose graph
+//! ([`stream_to_pose_graph`]) once, by Levenberg-Marquardt started from the
+//! cheapest initial values available in that graph: dead reckoning, or the
+//! final estimate of one of the run's online estimators (usually iSAM2's)
+//! as a warm start ([`BatchStart`](crate::results::BatchStart)). From dead reckoning alone the solve can
+//! land in a local minimum on long real runs (MRCLAM), and chordal
+//! initialisation does not help there: on a landmark graph it sees only the
+//! odometry chain, which is dead reckoning again. The batch time is that of
+//! the solve alone, not of the estimator that gave the warm start.
+//!
+//! Runs, and the online estimators of each run, execute in parallel
+//! (rayon), so step times include contention; a run's metrics do not
+//! depend on the thread count. With [`CompareConfig::sequential`] they run
+//! one after another instead (each estimator keeps its own internal
+//! parallelism), which is slower but measures each estimator's peak memory
+//! ([`RunMetrics::peak_memory_bytes`](crate::results::RunMetrics::peak_memory_bytes)) and times it without contention from
+//! the others. [`CompareConfig::time_limit`] caps each estimator's
+//! wall-clock time on a run ([`RunStatus::TimedOut`]).
+//!
+//! Pose NEES ([`RunRecord::nees`]): at pose `k` of a run,
+//! `e^T P^-1 e` with `e = Log(mean^-1 truth_k)` in the right tangent
+//! `[x, y, theta]` and `P` the estimator's covariance at `mean` (iSAM2: the
+//! Bayes-tree marginal of the newest pose moved to its estimate; FastSLAM:
+//! the weighted sample covariance of the particle poses after the update,
+//! before resampling; EKF-SLAM: its pose block). A degenerate covariance
+//! gives no NEES ([`RunRecord::nees_degenerate`]). Over runs, the NEES at
+//! each pose is averaged over the runs that have one ([`NeesOverTime`](crate::results::NeesOverTime)).
+//!
+//! One job per file: `config` (what to run), `progress` (how progress
+//! is shown), `prepare` (each run's stream), `online` (driving an online
+//! estimator, metering its memory), `batch` (the batch smoother's graph
+//! and warm start), `score` (the metrics of a run) and `notes` (the prose
+//! notes of a result).
+
+mod batch;
+mod config;
+mod notes;
+mod online;
+mod prepare;
+mod progress;
+mod score;
+
+pub use batch::relabel_stream;
+pub use config::CompareConfig;
+pub use progress::{Progress, ProgressCallback, ProgressEvent};
+
+use crate::EvalError;
+use crate::estimators::{AssociationMode, EstimatorKind, EstimatorSettings, online_estimator};
+use crate::loop_closure::find_loop_closure;
+use crate::peak_memory_bytes;
+use crate::results::{ComparisonResult, RunRecord, RunStatus};
+use crate::scoring::pose_times;
+use crate::source::StreamSource;
+use batch::{run_batch, smoother_error};
+use diptych_core::Stream;
+use diptych_core::stream_graph::stream_to_pose_graph;
+use diptych_smoother::Problem;
+use notes::{
+    degenerate_nees_notes, local_minimum_notes, notes, time_limit_notes, warm_start_notes,
+};
+use online::{Produced, metered, recorded_steps, run_online};
+use prepare::prepare_stream;
+use progress::Reporter;
+use rayon::prelude::*;
+use score::{graph_cost, nees_over_time, score};
+use std::collections::BTreeSet;
+use std::time::Duration;
+
+/// Runs every estimator of `config` on `source`.
+///
+/// Errors: an invalid configuration or source, an estimator failing on a
+/// step, the smoother failing. Metrics that the data cannot give are `None`
+/// (see [`ComparisonResult::notes`]).
+pub fn run_comparison(
+    source: &StreamSource,
+    config: &CompareConfig,
+    progress: &Progress,
+) -> Result<ComparisonResult, EvalError> {
+    config.validate()?;
+    let streams: Vec<Stream> = (0..config.runs)
+        .into_par_iter()
+        .map(|r| prepare_stream(source, config, r))
+        .collect::<Result<_, _>>()?;
+    let first = &streams[0];
+    let steps = first.steps.len();
+    if streams.iter().any(|s| s.steps.len() != steps) {
+        return Err(EvalError::Config("runs differ in number of steps".into()));
+    }
+    let loop_closure = find_loop_closure(first, config.loop_min_gap, 3.0);
+    let keep = recorded_steps(steps, config.slider_frames, loop_closure.as_ref());
+    let reporter = Reporter::new(progress, config, steps);
+    let one = |(run, stream): (usize, &Stream)| {
+        run_one(stream, config, run, (run == 0).then_some(&keep), &reporter)
+    };
+    let per_run: Vec<Vec<RunRecord>> = if config.sequential {
+        streams
+            .iter()
+            .enumerate()
+            .map(one)
+            .collect::<Result<_, _>>()?
+    } else {
+        streams
+            .par_iter()
+            .enumerate()
+            .map(one)
+            .collect::<Result<_, _>>()?
+    };
+    reporter.finish();
+    let mut runs: Vec<RunRecord> = per_run.into_iter().flatten().collect();
+    runs.sort_by_key(|r| (r.estimator, r.run));
+    let mut result = ComparisonResult {
+        source: source.name(),
+        config: config.clone(),
+        steps,
+        loop_closure,
+        runs,
+        nees: Vec::new(),
+        notes: notes(first, config),
+        truth: first.truth.clone(),
+        pose_times: pose_times(first),
+        process_peak_memory_bytes: peak_memory_bytes(),
+    };
+    result.nees = nees_over_time(&result)?;
+    result.notes.extend(warm_start_notes(&result));
+    result.notes.extend(local_minimum_notes(&result));
+    result.notes.extend(time_limit_notes(&result));
+    result.notes.extend(degenerate_nees_notes(&result));
+    Ok(result)
+}
+
+fn run_one(
+    stream: &Stream,
+    config: &CompareConfig,
+    run: usize,
+    keep_particles: Option<&BTreeSet<usize>>,
+    reporter: &Reporter,
+) -> Result<Vec<RunRecord>, EvalError> {
+    let settings = EstimatorSettings {
+        particles: config.particles,
+        association: config.association,
+        seed: config.seed.wrapping_add(run as u64),
+    };
+    let time_limit = config.time_limit.map(Duration::from_secs_f64);
+    let online_one = |kind: EstimatorKind| -> Result<Produced, EvalError> {
+        let (outcome, peak_memory_bytes) = metered(config.sequential, || {
+            let estimator = online_estimator(kind, &settings, stream)?
+                .ok_or_else(|| EvalError::Config(format!("{kind} is not an online estimator")))?;
+            run_online(
+                estimator,
+                kind,
+                stream,
+                (run, time_limit),
+                keep_particles,
+                reporter,
+            )
+        })?;
+        Ok(Produced {
+            kind,
+            outcome,
+            solve: None,
+            peak_memory_bytes,
+        })
+    };
+    let online_kinds = config.estimators.iter().copied().filter(|k| k.is_online());
+    let mut produced: Vec<Produced> = if config.sequential {
+        online_kinds.map(online_one).collect::<Result<_, _>>()?
+    } else {
+        let kinds: Vec<EstimatorKind> = online_kinds.collect();
+        kinds
+            .into_par_iter()
+            .map(online_one)
+            .collect::<Result<_, _>>()?
+    };
+    let wants_batch = config.estimators.contains(&EstimatorKind::Batch);
+    if wants_batch {
+        let ((outcome, solve), peak_memory_bytes) = metered(config.sequential, || {
+            run_batch(stream, &produced, config.association, time_limit)
+        })?;
+        reporter.tick(ProgressEvent {
+            estimator: EstimatorKind::Batch,
+            run,
+            step: 1,
+            steps: 1,
+        });
+        produced.push(Produced {
+            kind: EstimatorKind::Batch,
+            outcome,
+            solve: Some(solve),
+            peak_memory_bytes,
+        });
+    }
+    let mut cost_problem = if config.association == AssociationMode::Known {
+        let graph = stream_to_pose_graph(stream)?;
+        Some(Problem::from_graph(&graph).map_err(smoother_error)?)
+    } else {
+        None
+    };
+    produced
+        .into_iter()
+        .map(|p| {
+            let cost = match (&p.solve, cost_problem.as_mut()) {
+                _ if p.outcome.status != RunStatus::Completed => None,
+                (Some(solve), _) => Some(solve.final_cost),
+                (None, Some(problem)) => graph_cost(problem, &p.outcome),
+                (None, None) => None,
+            };
+            score(stream, config, run, p, cost)
+        })
+        .collect()
+}
