@@ -209,3 +209,181 @@ fn observed_landmarks(stream: &Stream, truth: &GroundTruth) -> BTreeMap<u64, Vec
         .map(|(&id, &p)| (id, p))
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diptych_core::{Observation, Sensor, SensorKind, Step, StreamMotion};
+    use diptych_geometry::LieGroup;
+    use nalgebra::{Matrix2, Matrix3};
+
+    const D: f64 = 0.1;
+
+    /// A stream of 3 steps (times 1, 2, 3) whose observations carry the
+    /// given true landmark ids (`None`: clutter), with `truth`.
+    fn stream(ids: &[Vec<Option<u64>>], truth: GroundTruth) -> Stream {
+        let steps = ids
+            .iter()
+            .enumerate()
+            .map(|(k, ids)| Step {
+                time: (k + 1) as f64,
+                controls: Vec::new(),
+                observations: ids
+                    .iter()
+                    .map(|&landmark| Observation {
+                        z: Vector2::new(1.0, 0.0),
+                        landmark,
+                    })
+                    .collect(),
+                looked: true,
+            })
+            .collect();
+        Stream {
+            name: "hand-made".into(),
+            initial_pose: Se2::identity(),
+            initial_covariance: Matrix3::identity() * 1e-6,
+            initial_time: 0.0,
+            motion: StreamMotion::Odometry,
+            sensor: Sensor {
+                kind: SensorKind::RangeBearing,
+                covariance: Matrix2::identity() * 0.01,
+                min_range: 0.0,
+                max_range: 20.0,
+                half_fov: std::f64::consts::PI,
+                reliable_range: None,
+                detection_probability: None,
+            },
+            steps,
+            truth: Some(truth),
+        }
+    }
+
+    fn true_ids() -> Vec<Vec<Option<u64>>> {
+        vec![vec![Some(1), None], vec![Some(2)], vec![Some(1), Some(2)]]
+    }
+
+    fn along_x() -> Vec<Se2> {
+        (0..4).map(|k| Se2::new(f64::from(k), 0.0, 0.0)).collect()
+    }
+
+    /// The true poses along x, each estimated `D` off sideways in the
+    /// pattern `+, -, -, +`: the offsets have zero mean and are uncorrelated
+    /// with x, so the best rigid alignment is the identity and every
+    /// aligned error is `D`.
+    fn offset_estimate() -> Vec<Se2> {
+        along_x()
+            .iter()
+            .zip([D, -D, -D, D])
+            .map(|(p, dy)| Se2::new(p.x(), p.y() + dy, 0.0))
+            .collect()
+    }
+
+    #[test]
+    fn a_hand_made_run_scores_its_known_metrics() {
+        let truth = GroundTruth {
+            poses: along_x().into_iter().map(Some).collect(),
+            landmarks: BTreeMap::from([
+                (1, Vector2::new(0.0, 5.0)),
+                (2, Vector2::new(3.0, 5.0)),
+                // Never observed: not counted as missed.
+                (3, Vector2::new(10.0, 10.0)),
+            ]),
+            positions: Vec::new(),
+            associations: true_ids(),
+        };
+        let stream = stream(&true_ids(), truth);
+        let landmarks = [
+            (100, Vector2::new(0.0, 5.0 + 2.0 * D)),
+            (101, Vector2::new(3.0, 5.0)),
+            (102, Vector2::new(50.0, 50.0)),
+        ];
+        // 100 is true 1 (twice) and once wrongly given to true 2; the clutter
+        // is rejected, which counts as correct.
+        let chosen = vec![
+            vec![Some(100), None],
+            vec![Some(101)],
+            vec![Some(100), Some(100)],
+        ];
+        let settings = ScoreSettings {
+            rpe_delta: RpeDelta::Frames(1),
+            map_gate: 1.0,
+        };
+        let score = score_estimate(
+            &stream,
+            &offset_estimate(),
+            &landmarks,
+            Some(&chosen),
+            &settings,
+        )
+        .expect("scores");
+        let ate = score.ate.expect("true poses");
+        for (name, value) in [
+            ("rmse", ate.rmse),
+            ("mean", ate.mean),
+            ("median", ate.median),
+            ("max", ate.max),
+        ] {
+            assert!((value - D).abs() < 1e-12, "ATE {name} {value}");
+        }
+        assert_eq!((ate.pairs, ate.outside), (4, 0));
+        // Consecutive translations err by 2D, 0, 2D.
+        let rpe = score.rpe.expect("true poses");
+        assert!((rpe.translation_rmse - 2.0 * D * (2.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!(rpe.rotation_rmse.abs() < 1e-12);
+        assert_eq!(rpe.pairs, 3);
+        let map = score.map.expect("true landmarks");
+        assert_eq!((map.matched, map.missed, map.spurious), (2, 0, 1));
+        let map_rmse = map.rmse.expect("matches");
+        assert!((map_rmse - (2.0 * D) / 2.0f64.sqrt()).abs() < 1e-12);
+        assert_eq!(score.association_accuracy, Some(4.0 / 5.0));
+    }
+
+    #[test]
+    fn fixes_are_paired_with_the_interpolated_trajectory() {
+        // Fixes between and at poses, 2D off sideways in the pattern
+        // `+, -, -, +` (zero mean, uncorrelated with x: the best alignment
+        // is the identity), and one after the end of the trajectory.
+        let fix = |t: f64, dy: f64| (t, Vector2::new(t, dy));
+        let truth = GroundTruth {
+            positions: vec![
+                fix(0.5, 2.0 * D),
+                fix(1.5, -2.0 * D),
+                fix(2.0, -2.0 * D),
+                fix(3.0, 2.0 * D),
+                fix(9.0, 0.0),
+            ],
+            ..GroundTruth::default()
+        };
+        let stream = stream(&true_ids(), truth);
+        let score = score_estimate(&stream, &along_x(), &[], None, &ScoreSettings::default())
+            .expect("scores");
+        let ate = score.ate.expect("fixes");
+        assert_eq!((ate.pairs, ate.outside), (4, 1));
+        assert!((ate.rmse - 2.0 * D).abs() < 1e-12, "{ate:?}");
+        assert!((ate.max - 2.0 * D).abs() < 1e-12, "{ate:?}");
+        assert_eq!(
+            (score.rpe, score.map, score.association_accuracy),
+            (None, None, None)
+        );
+    }
+
+    #[test]
+    fn without_truth_nothing_is_scored() {
+        let mut stream = stream(&true_ids(), GroundTruth::default());
+        stream.truth = None;
+        let score = score_estimate(&stream, &along_x(), &[], None, &ScoreSettings::default())
+            .expect("scores");
+        assert_eq!(score, EstimateScore::default());
+    }
+
+    #[test]
+    fn a_trajectory_of_another_length_is_an_error() {
+        let truth = GroundTruth {
+            poses: along_x().into_iter().map(Some).collect(),
+            ..GroundTruth::default()
+        };
+        let stream = stream(&true_ids(), truth);
+        let short = &along_x()[..3];
+        assert!(score_estimate(&stream, short, &[], None, &ScoreSettings::default()).is_err());
+    }
+}

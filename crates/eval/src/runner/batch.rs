@@ -193,3 +193,239 @@ pub(super) fn run_batch(
     };
     Ok((outcome, solve))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diptych_datasets::simulator::{SimConfig, simulate};
+    use diptych_datasets::source::truncated;
+    use nalgebra::Vector2;
+
+    /// The first 30 steps of the default simulated loop, clutter dropped.
+    fn short_stream() -> Stream {
+        let stream = simulate(&SimConfig {
+            clutter_rate: 0.0,
+            ..SimConfig::default()
+        })
+        .expect("valid simulation");
+        truncated(stream, Some(30))
+    }
+
+    fn produced(kind: EstimatorKind, outcome: OnlineOutcome) -> Produced {
+        Produced {
+            kind,
+            outcome,
+            solve: None,
+            peak_memory_bytes: None,
+        }
+    }
+
+    fn outcome(
+        trajectory: Vec<Se2>,
+        landmarks: Vec<(u64, Vector2<f64>)>,
+        associations: Option<Vec<Vec<Option<u64>>>>,
+        status: RunStatus,
+    ) -> OnlineOutcome {
+        OnlineOutcome {
+            online: Vec::new(),
+            step_seconds: Vec::new(),
+            frames: Vec::new(),
+            trajectory,
+            landmarks,
+            associations,
+            status,
+        }
+    }
+
+    /// The batch optimum of `stream` under known association.
+    fn optimum(stream: &Stream) -> OnlineOutcome {
+        run_batch(stream, &[], AssociationMode::Known, None)
+            .expect("batch solves")
+            .0
+    }
+
+    fn ids_of(stream: &Stream) -> Vec<Vec<Option<u64>>> {
+        stream
+            .steps
+            .iter()
+            .map(|s| s.observations.iter().map(|o| o.landmark).collect())
+            .collect()
+    }
+
+    #[test]
+    fn relabelling_replaces_every_id_or_refuses_a_shape_mismatch() {
+        let stream = short_stream();
+        let chosen: Vec<Vec<Option<u64>>> = ids_of(&stream)
+            .iter()
+            .map(|ids| ids.iter().map(|id| id.map(|i| i + 1000)).collect())
+            .collect();
+        let relabelled = relabel_stream(&stream, &chosen).expect("same shape");
+        assert_eq!(ids_of(&relabelled), chosen);
+        assert_eq!(relabelled.truth, stream.truth);
+        let mut short = chosen.clone();
+        short.pop();
+        assert!(relabel_stream(&stream, &short).is_none());
+        let mut ragged = chosen;
+        let step = ragged
+            .iter()
+            .position(|ids| !ids.is_empty())
+            .expect("observations");
+        ragged[step].pop();
+        assert!(relabel_stream(&stream, &ragged).is_none());
+    }
+
+    #[test]
+    fn the_graph_takes_the_ids_of_a_completed_isam2_run_only() {
+        let stream = short_stream();
+        let shifted: Vec<Vec<Option<u64>>> = ids_of(&stream)
+            .iter()
+            .map(|ids| ids.iter().map(|id| id.map(|i| i + 1000)).collect())
+            .collect();
+        let with = |kind, status| {
+            produced(
+                kind,
+                outcome(Vec::new(), Vec::new(), Some(shifted.clone()), status),
+            )
+        };
+        let timed_out = RunStatus::TimedOut {
+            completed_steps: 3,
+            seconds: 1.0,
+        };
+        let isam2 = relabelled_by_isam2(
+            &stream,
+            &[
+                with(EstimatorKind::FastSlam2, RunStatus::Completed),
+                with(EstimatorKind::Isam2, RunStatus::Completed),
+            ],
+        )
+        .expect("iSAM2 completed");
+        assert_eq!(ids_of(&isam2), shifted);
+        for others in [
+            vec![with(EstimatorKind::FastSlam2, RunStatus::Completed)],
+            vec![with(EstimatorKind::Isam2, timed_out)],
+            vec![produced(
+                EstimatorKind::Isam2,
+                outcome(Vec::new(), Vec::new(), None, RunStatus::Completed),
+            )],
+        ] {
+            assert!(relabelled_by_isam2(&stream, &others).is_none());
+        }
+    }
+
+    #[test]
+    fn the_batch_starts_from_the_cheapest_completed_estimate() {
+        let stream = short_stream();
+        let graph = stream_to_pose_graph(&stream).expect("graph");
+        let problem = Problem::from_graph(&graph).expect("problem");
+        let dead_reckoning = problem.cost().expect("cost");
+        let best = optimum(&stream);
+        let far: Vec<Se2> = best
+            .trajectory
+            .iter()
+            .enumerate()
+            .map(|(k, p)| Se2::new(p.x() + k as f64, p.y(), p.theta()))
+            .collect();
+        let candidates = vec![
+            // Completed but far off: dearer than dead reckoning.
+            produced(
+                EstimatorKind::Ekf,
+                outcome(far, Vec::new(), None, RunStatus::Completed),
+            ),
+            // The optimum, but stopped at the time limit: not a candidate.
+            produced(
+                EstimatorKind::Isam2,
+                outcome(
+                    best.trajectory.clone(),
+                    best.landmarks.clone(),
+                    None,
+                    RunStatus::TimedOut {
+                        completed_steps: 30,
+                        seconds: 1.0,
+                    },
+                ),
+            ),
+            // Too short to cover the graph's poses: not a candidate.
+            produced(
+                EstimatorKind::FastSlam1,
+                outcome(
+                    best.trajectory[..10].to_vec(),
+                    Vec::new(),
+                    None,
+                    RunStatus::Completed,
+                ),
+            ),
+            // The optimum twice: the earlier one wins the tie.
+            produced(
+                EstimatorKind::FastSlam2,
+                outcome(
+                    best.trajectory.clone(),
+                    best.landmarks.clone(),
+                    None,
+                    RunStatus::Completed,
+                ),
+            ),
+            produced(
+                EstimatorKind::Isam2,
+                outcome(
+                    best.trajectory.clone(),
+                    best.landmarks.clone(),
+                    None,
+                    RunStatus::Completed,
+                ),
+            ),
+        ];
+        let (start, cost, values) =
+            cheapest_start(&graph, &problem, &candidates, AssociationMode::Known, false)
+                .expect("costs");
+        assert_eq!(start, BatchStart::Estimate(EstimatorKind::FastSlam2));
+        assert_eq!(cost, dead_reckoning);
+        let values = values.expect("warm start");
+        let warm = problem.cost_at(&values).expect("cost");
+        assert!(warm < dead_reckoning, "{warm} against {dead_reckoning}");
+        // Without a cheaper candidate the dead-reckoned values stay.
+        let (start, _, values) = cheapest_start(
+            &graph,
+            &problem,
+            &candidates[..3],
+            AssociationMode::Known,
+            false,
+        )
+        .expect("costs");
+        assert_eq!((start, values), (BatchStart::DeadReckoning, None));
+    }
+
+    #[test]
+    fn an_estimate_s_landmarks_are_used_only_where_its_ids_are_the_graph_s() {
+        let stream = short_stream();
+        let graph = stream_to_pose_graph(&stream).expect("graph");
+        let problem = Problem::from_graph(&graph).expect("problem");
+        let best = optimum(&stream);
+        // The optimal path with every landmark 50 m off: dearer than dead
+        // reckoning when its landmarks are taken, cheaper when they are
+        // initialised from the path.
+        let moved: Vec<(u64, Vector2<f64>)> = best
+            .landmarks
+            .iter()
+            .map(|(id, p)| (*id, p + Vector2::new(50.0, 0.0)))
+            .collect();
+        let isam2 = [produced(
+            EstimatorKind::Isam2,
+            outcome(best.trajectory.clone(), moved, None, RunStatus::Completed),
+        )];
+        let start = |association, relabelled| {
+            cheapest_start(&graph, &problem, &isam2, association, relabelled)
+                .expect("costs")
+                .0
+        };
+        let own = BatchStart::Estimate(EstimatorKind::Isam2);
+        assert_eq!(
+            start(AssociationMode::Known, false),
+            BatchStart::DeadReckoning
+        );
+        assert_eq!(
+            start(AssociationMode::MaximumLikelihood, true),
+            BatchStart::DeadReckoning
+        );
+        assert_eq!(start(AssociationMode::MaximumLikelihood, false), own);
+    }
+}

@@ -64,3 +64,52 @@ pub(super) fn prepare_stream(
     }
     Ok(stream)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diptych_datasets::simulator::{SimConfig, simulate};
+
+    #[test]
+    fn known_association_drops_the_unidentified_observations_and_their_truth() {
+        let source = StreamSource::Simulated(SimConfig {
+            clutter_rate: 2.0,
+            ..SimConfig::default()
+        });
+        let all = simulate(&SimConfig {
+            seed: 1,
+            clutter_rate: 2.0,
+            ..SimConfig::default()
+        })
+        .expect("valid simulation");
+        let clutter = all
+            .steps
+            .iter()
+            .flat_map(|s| &s.observations)
+            .filter(|o| o.landmark.is_none())
+            .count();
+        assert!(clutter > 0, "the world should have clutter");
+        let config = CompareConfig {
+            seed: 1,
+            ..CompareConfig::default()
+        };
+        let known = prepare_stream(&source, &config, 0).expect("stream");
+        assert!(
+            known
+                .steps
+                .iter()
+                .flat_map(|s| &s.observations)
+                .all(|o| o.landmark.is_some())
+        );
+        let truth = known.truth.as_ref().expect("truth");
+        for (step, ids) in known.steps.iter().zip(&truth.associations) {
+            let kept: Vec<Option<u64>> = step.observations.iter().map(|o| o.landmark).collect();
+            assert_eq!(&kept, ids);
+        }
+        let ml = CompareConfig {
+            association: AssociationMode::MaximumLikelihood,
+            ..config
+        };
+        assert_eq!(prepare_stream(&source, &ml, 0).expect("stream"), all);
+    }
+}
