@@ -162,6 +162,57 @@ fn fastslam_tracks_a_simulated_loop() {
     assert!(ate < 1.0, "ATE {ate} m");
 }
 
+#[test]
+fn fastslam_and_compare_print_the_same_metrics_for_the_same_run() {
+    // A simulated loop with clutter, associated by the filter: the
+    // association accuracy counts the clutter and the ATE scores the best
+    // particle's path, in both commands by diptych-eval's functions.
+    let stream = scratch("same-metrics-loop.json");
+    let stream_arg = stream.to_str().expect("utf-8 path");
+    let out = diptych(&[
+        "simulate", "--world", "loop", "--seed", "3", "-o", stream_arg,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let common = [
+        "--particles",
+        "30",
+        "--seed",
+        "7",
+        "--association",
+        "ml",
+        "--json",
+    ];
+    let mut fastslam_args = vec!["fastslam", stream_arg, "--quiet"];
+    fastslam_args.extend(common);
+    let fastslam = json(&fastslam_args);
+    let mut compare_args = vec![
+        "compare",
+        stream_arg,
+        "--estimators",
+        "fastslam2",
+        "--runs",
+        "1",
+    ];
+    compare_args.extend(common);
+    compare_args.push("--quiet");
+    let compare = json(&compare_args);
+    let metrics = &compare["runs"][0]["metrics"];
+    let accuracy = fastslam["association_accuracy"].as_f64().expect("accuracy");
+    assert!(accuracy > 0.5 && accuracy < 1.0, "{accuracy}");
+    assert_eq!(metrics["association_accuracy"].as_f64(), Some(accuracy));
+    let ate = fastslam["ate_m"].as_f64().expect("ate_m");
+    let compared = metrics["ate"]["rmse"].as_f64().expect("compare's ATE");
+    assert!((ate - compared).abs() < 1e-12, "{ate} against {compared}");
+    let map = metrics["map"]["rmse"]
+        .as_f64()
+        .expect("compare's map error");
+    assert_eq!(fastslam["scores"]["map"]["rmse"].as_f64(), Some(map));
+}
+
 /// The per-run records of `diptych compare sim:loop` with iSAM2 and
 /// EKF-SLAM, one run, and the `extra` flags.
 fn compare_runs(extra: &[&str]) -> Vec<Value> {

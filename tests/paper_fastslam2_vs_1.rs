@@ -2,8 +2,10 @@
 //! with very few particles FastSLAM 2.0 is far more accurate than 1.0, and
 //! 2.0 with one particle is about as accurate as 1.0 with many.
 
+use diptych::core::OnlineEstimator;
 use diptych::datasets::simulator::{SimConfig, simulate};
-use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, run};
+use diptych::eval::{ScoreSettings, score_online};
+use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
 
 /// Mean ATE (m) over seeds 1 to 4 on `sim:loop`, known association.
 fn mean_ate(version: FastSlamVersion, particles: usize) -> f64 {
@@ -25,8 +27,12 @@ fn mean_ate(version: FastSlamVersion, particles: usize) -> f64 {
                 ..FastSlamConfig::default()
             };
             let mut filter = FastSlam::from_stream(config, &stream).expect("valid config");
-            let summary = run(&mut filter, &stream, |_, _| {}).expect("stream runs");
-            summary.ate_m.expect("simulated truth")
+            filter.reset(&stream);
+            for step in &stream.steps {
+                filter.step(step).expect("stream runs");
+            }
+            let scores = score_online(&stream, &filter, &ScoreSettings::default()).expect("scores");
+            scores.ate.expect("simulated truth").rmse
         })
         .sum();
     total / seeds.count() as f64

@@ -6,35 +6,28 @@
 use diptych::core::{OnlineEstimator, Stream};
 use diptych::datasets::simulator::{SimConfig, simulate};
 use diptych::datasets::stream_embedded::embedded_stream;
-use diptych::eval::{AlignmentMode, ate_se2, map_error, pair_with_truth};
-use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, run};
-use std::collections::BTreeMap;
+use diptych::eval::{ScoreSettings, score_online};
+use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
+
+/// A filter of `config` run over every step of `stream`.
+fn run(stream: &Stream, config: FastSlamConfig) -> FastSlam {
+    let mut filter = FastSlam::from_stream(config, stream).expect("valid config");
+    filter.reset(stream);
+    for step in &stream.steps {
+        filter.step(step).expect("stream runs");
+    }
+    filter
+}
 
 /// Matched and spurious landmarks of the best particle (one-to-one
 /// assignment gated at 3 m after aligning the path to the true poses, as
 /// the reproduction scores them) and the ATE.
 fn scored(stream: &Stream, config: FastSlamConfig) -> (usize, usize, f64) {
-    let mut filter = FastSlam::from_stream(config, stream).expect("valid config");
-    run(&mut filter, stream, |_, _| {}).expect("stream runs");
-    let estimate = filter.estimate();
-    let truth = stream.truth.as_ref().expect("simulated truth");
-    let (estimated, true_poses) =
-        pair_with_truth(&estimate.trajectory, &truth.poses).expect("poses");
-    let ate = ate_se2(&estimated, &true_poses, AlignmentMode::Rigid).expect("ate");
-    let seen: BTreeMap<_, _> = truth
-        .landmarks
-        .iter()
-        .filter(|(id, _)| {
-            truth
-                .associations
-                .iter()
-                .flatten()
-                .any(|a| *a == Some(**id))
-        })
-        .map(|(&id, &p)| (id, p))
-        .collect();
-    let map = map_error(&estimate.landmarks, &seen, 3.0, Some(&ate.alignment)).expect("map");
-    (map.matches.len(), map.spurious, ate.rmse)
+    let filter = run(stream, config);
+    let scores = score_online(stream, &filter, &ScoreSettings::default()).expect("scores");
+    let map = scores.map.expect("simulated landmarks");
+    let ate = scores.ate.expect("simulated poses");
+    (map.matched, map.spurious, ate.rmse)
 }
 
 #[test]
@@ -87,16 +80,16 @@ fn negative_evidence_keeps_the_mrclam_landmarks() {
         ..FastSlamConfig::default()
     };
     let landmarks_and_ate = |negative_evidence| {
-        let mut filter = FastSlam::from_stream(
+        let filter = run(
+            &stream,
             FastSlamConfig {
                 negative_evidence,
                 ..config
             },
-            &stream,
-        )
-        .expect("valid config");
-        let summary = run(&mut filter, &stream, |_, _| {}).expect("stream runs");
-        (summary.landmarks, summary.ate_m.expect("Vicon truth"))
+        );
+        let scores = score_online(&stream, &filter, &ScoreSettings::default()).expect("scores");
+        let ate = scores.ate.expect("Vicon truth").rmse;
+        (filter.best().map().len(), ate)
     };
     let (without, ate_without) = landmarks_and_ate(false);
     let (with, ate_with) = landmarks_and_ate(true);

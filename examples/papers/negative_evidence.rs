@@ -15,14 +15,11 @@ use crate::odometry_noise::{
 use crate::{AnyResult, COLOURS, Options, SEED, create_dir, register_font, stats_json};
 use diptych::core::{OnlineEstimator, Stream};
 use diptych::datasets::simulator::simulate;
-use diptych::eval::{AlignmentMode, ate_se2, map_error, pair_with_truth};
-use diptych::fastslam::{
-    AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, run as run_filter,
-};
-use nalgebra::Vector2;
+use diptych::eval::{ScoreSettings, score_online};
+use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
 use plotters::prelude::*;
 use serde_json::json;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::fs;
 use std::path::Path;
@@ -131,25 +128,46 @@ impl Row {
 
 const CSV_HEADER: &str = "dataset,clutter_rate,seed,negative_evidence,landmarks,ate_rmse_m,map_matched,map_spurious,map_missed,map_rmse_m,time_s";
 
+/// `filter` run over every step of `stream`; the wall-clock time, s.
+fn run_filter(filter: &mut FastSlam, stream: &Stream) -> Result<f64, String> {
+    filter.reset(stream);
+    let start = Instant::now();
+    for step in &stream.steps {
+        filter.step(step).map_err(|e| e.to_string())?;
+    }
+    Ok(start.elapsed().as_secs_f64())
+}
+
+/// The comparison's scoring of the best particle ([`score_online`]) with
+/// its map gate ([`MAP_GATE`]).
+fn scores(stream: &Stream, filter: &FastSlam) -> Result<diptych::eval::EstimateScore, String> {
+    let settings = ScoreSettings {
+        map_gate: MAP_GATE,
+        ..ScoreSettings::default()
+    };
+    score_online(stream, filter, &settings).map_err(|e| e.to_string())
+}
+
 /// FastSLAM on Victoria Park: landmarks of the best particle and its ATE
-/// against GPS as `diptych fastslam` computes it (each fix paired with the
-/// pose nearest in time, rigid alignment).
+/// against GPS as `diptych fastslam` and `diptych compare` compute it (each
+/// fix paired with the path interpolated at its time, rigid alignment).
 fn victoria_run(stream: &Stream, negative_evidence: bool, seed: u64) -> Result<Row, String> {
     let mut filter = FastSlam::from_stream(filter_config(negative_evidence, seed), stream)
         .map_err(|e| e.to_string())?;
-    let summary = run_filter(&mut filter, stream, |_, _| {}).map_err(|e| e.to_string())?;
+    let time_s = run_filter(&mut filter, stream)?;
+    let scores = scores(stream, &filter)?;
     Ok(Row {
         dataset: "victoria-park-raw",
         clutter: None,
         seed,
         negative_evidence,
-        landmarks: summary.landmarks,
-        ate: summary.ate_m,
+        landmarks: filter.best().map().len(),
+        ate: scores.ate.map(|a| a.rmse),
         matched: None,
         spurious: None,
         missed: None,
         map_rmse: None,
-        time_s: summary.time_s,
+        time_s,
     })
 }
 
@@ -170,47 +188,22 @@ fn simulated_run(
     .map_err(|e| e.to_string())?;
     let mut filter = FastSlam::from_stream(filter_config(negative_evidence, seed), &stream)
         .map_err(|e| e.to_string())?;
-    let summary = run_filter(&mut filter, &stream, |_, _| {}).map_err(|e| e.to_string())?;
-    let estimate = filter.estimate();
-    let truth = stream
-        .truth
-        .as_ref()
-        .ok_or("a simulated stream has truth")?;
-    let (estimated, true_poses) =
-        pair_with_truth(&estimate.trajectory, &truth.poses).map_err(|e| e.to_string())?;
-    let ate = ate_se2(&estimated, &true_poses, AlignmentMode::Rigid).map_err(|e| e.to_string())?;
-    let seen: BTreeSet<u64> = truth
-        .associations
-        .iter()
-        .flatten()
-        .flatten()
-        .copied()
-        .collect();
-    let observed: BTreeMap<u64, Vector2<f64>> = truth
-        .landmarks
-        .iter()
-        .filter(|(id, _)| seen.contains(id))
-        .map(|(&id, &p)| (id, p))
-        .collect();
-    let map = map_error(
-        &estimate.landmarks,
-        &observed,
-        MAP_GATE,
-        Some(&ate.alignment),
-    )
-    .map_err(|e| e.to_string())?;
+    let time_s = run_filter(&mut filter, &stream)?;
+    let scores = scores(&stream, &filter)?;
+    let ate = scores.ate.ok_or("a simulated stream has true poses")?;
+    let map = scores.map.ok_or("a simulated stream has true landmarks")?;
     Ok(Row {
         dataset: "sim:park",
         clutter: Some(clutter),
         seed,
         negative_evidence,
-        landmarks: estimate.landmarks.len(),
+        landmarks: filter.best().map().len(),
         ate: Some(ate.rmse),
-        matched: Some(map.matches.len()),
+        matched: Some(map.matched),
         spurious: Some(map.spurious),
         missed: Some(map.missed),
         map_rmse: map.rmse,
-        time_s: summary.time_s,
+        time_s,
     })
 }
 

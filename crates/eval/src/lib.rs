@@ -15,7 +15,9 @@
 //! ([`ate`]), relative pose error ([`rpe`]), landmark map error after a gated
 //! Hungarian assignment ([`map`], [`mod@hungarian`]), NEES with chi-square bounds
 //! ([`mod@nees`], [`chi2`]), data-association accuracy ([`association`]), and time
-//! and memory ([`resources`]).
+//! and memory ([`resources`]). [`scoring`] applies them to one final
+//! estimate of a stream; the runner and every command that prints one of
+//! these metrics go through it.
 //!
 //! The side-by-side comparison: [`compare`] runs every chosen estimator
 //! ([`EstimatorKind`]) on the same steps of a [`StreamSource`] over Monte
@@ -71,7 +73,7 @@ pub use resources::{
 pub use results::{BatchStart, ComparisonResult, NeesOverTime, RunMetrics, RunRecord, RunStatus};
 pub use rpe::{Rpe, RpeDelta, rpe_se2, rpe_se3};
 pub use runner::{CompareConfig, Progress, ProgressEvent, relabel_stream, run_comparison};
-pub use scoring::{EstimateScore, ScoreSettings, pose_times, score_estimate};
+pub use scoring::{EstimateScore, ScoreSettings, pose_times, score_estimate, score_online};
 pub use source::StreamSource;
 
 /// Why a metric cannot be computed from its inputs.

@@ -11,6 +11,7 @@
 //! world frame with the estimator's own ids; `associations[k][i]` is the
 //! id the estimator gave observation `i` of step `k + 1` (`None`: ignored).
 
+use crate::estimators::TrackedEstimator;
 use crate::results::{MapScore, RelativeScore, TrajectoryScore};
 use crate::{
     AlignmentMode, Ate, EvalError, MetricError, RpeDelta, Similarity, association_accuracy,
@@ -117,6 +118,25 @@ pub fn score_estimate(
         map,
         association_accuracy: association,
     })
+}
+
+/// Scores the final estimate of an online estimator that has run over
+/// `stream` ([`score_estimate`] of its [`OnlineEstimator::estimate`](diptych_core::OnlineEstimator::estimate) and
+/// its [`TrackedEstimator::chosen_associations`]).
+pub fn score_online(
+    stream: &Stream,
+    estimator: &dyn TrackedEstimator,
+    settings: &ScoreSettings,
+) -> Result<EstimateScore, EvalError> {
+    let estimate = estimator.estimate();
+    let associations = estimator.chosen_associations();
+    score_estimate(
+        stream,
+        &estimate.trajectory,
+        &estimate.landmarks,
+        associations.as_deref(),
+        settings,
+    )
 }
 
 /// The time of every pose of `stream`: the initial time, then each step's.

@@ -28,6 +28,10 @@
 //! (`pose * Exp(xi)`); landmark positions are world-frame metres;
 //! observations are in the order of the stream's sensor kind
 //! (`[range, bearing]` or body-frame `[x, y]`).
+//!
+//! The filter reports estimates ([`diptych_core::OnlineEstimator::estimate`],
+//! the best particle's associations); scoring them against ground truth is
+//! `diptych-eval`'s job.
 
 pub mod association;
 pub mod config;
@@ -37,7 +41,6 @@ pub mod models;
 pub mod particle;
 pub mod path;
 pub mod resample;
-pub mod summary;
 pub mod view;
 
 pub use config::{
@@ -49,4 +52,3 @@ pub use models::{SensorModel, StreamMotionModel};
 pub use particle::Particle;
 pub use path::Path;
 pub use resample::ResamplingScheme;
-pub use summary::{RunSummary, run};

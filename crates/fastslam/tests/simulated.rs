@@ -1,17 +1,21 @@
 //! FastSLAM on simulated worlds with ground truth (the dataset simulator).
+//! Their error figures against ground truth are `diptych-eval`'s job: the
+//! tests that score the estimate (ATE, association accuracy, map) are in
+//! `crates/eval/tests/fastslam.rs`.
 
 use diptych_core::{OnlineEstimator, Stream};
-use diptych_datasets::simulator::{LandmarkField, Route, SimConfig, SimWorld, simulate};
-use diptych_fastslam::{
-    AssociationRule, ExclusionSolver, FastSlam, FastSlamConfig, FastSlamVersion, LogOddsConfig,
-    RunSummary, run, summary::rigid_alignment,
-};
-use nalgebra::{Matrix2, Vector2};
+use diptych_datasets::simulator::{SimConfig, simulate};
+use diptych_fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
+use nalgebra::Matrix2;
 
-fn run_config(stream: &Stream, config: FastSlamConfig) -> (FastSlam, RunSummary) {
+/// A filter of `config` run over every step of `stream`.
+fn run_config(stream: &Stream, config: FastSlamConfig) -> FastSlam {
     let mut filter = FastSlam::from_stream(config, stream).expect("valid config");
-    let summary = run(&mut filter, stream, |_, _| {}).expect("stream runs");
-    (filter, summary)
+    filter.reset(stream);
+    for step in &stream.steps {
+        filter.step(step).expect("stream runs");
+    }
+    filter
 }
 
 /// The `loop` world with a quarter of the default motion noise variance and
@@ -34,152 +38,6 @@ fn known(version: FastSlamVersion, particles: usize) -> FastSlamConfig {
         association: AssociationRule::Known,
         ..FastSlamConfig::default()
     }
-}
-
-/// ATE bound of the known-association, low-noise loop (m).
-const LOW_NOISE_ATE: f64 = 0.6;
-
-#[test]
-fn fastslam2_with_one_particle_tracks_a_low_noise_loop() {
-    let stream = low_noise_loop(1);
-    let (_, summary) = run_config(&stream, known(FastSlamVersion::V2, 1));
-    let ate = summary.ate_m.expect("ground truth");
-    assert!(ate < LOW_NOISE_ATE, "FastSLAM 2.0, 1 particle: ATE {ate}");
-    assert_eq!(summary.association_accuracy, Some(1.0));
-}
-
-#[test]
-fn fastslam1_needs_more_particles_for_the_same_bound() {
-    let stream = low_noise_loop(1);
-    let (_, one) = run_config(&stream, known(FastSlamVersion::V1, 1));
-    let (_, many) = run_config(&stream, known(FastSlamVersion::V1, 40));
-    let (ate_one, ate_many) = (one.ate_m.expect("truth"), many.ate_m.expect("truth"));
-    assert!(
-        ate_one > LOW_NOISE_ATE,
-        "FastSLAM 1.0, 1 particle: ATE {ate_one}"
-    );
-    assert!(
-        ate_many < LOW_NOISE_ATE,
-        "FastSLAM 1.0, 40 particles: ATE {ate_many}"
-    );
-}
-
-/// One lap of a figure eight of 8 m circles with 16 pairs of landmarks
-/// 0.8 m apart, stepping at 1 Hz.
-fn close_pairs_world() -> Stream {
-    let sim = SimConfig {
-        seed: 3,
-        world: SimWorld {
-            name: "pairs".into(),
-            route: Route::FigureEight {
-                radius: 8.0,
-                laps: 1,
-            },
-            landmarks: LandmarkField::ClosePairs {
-                pairs: 16,
-                separation: 0.8,
-            },
-            margin: 6.0,
-        },
-        dt: 1.0,
-        clutter_rate: 0.0,
-        ..SimConfig::default()
-    };
-    simulate(&sim).expect("valid simulation")
-}
-
-#[test]
-fn unknown_association_resolves_close_landmark_pairs() {
-    let stream = close_pairs_world();
-    let config = FastSlamConfig {
-        particles: 100,
-        mutual_exclusion: true,
-        exclusion_solver: ExclusionSolver::Optimal,
-        ..FastSlamConfig::default()
-    };
-    let (_, summary) = run_config(&stream, config);
-    let accuracy = summary.association_accuracy.expect("truth");
-    let ate = summary.ate_m.expect("truth");
-    assert!(accuracy >= 0.95, "association accuracy {accuracy}");
-    assert!(ate < 0.5, "ATE {ate}");
-}
-
-/// Landmarks of the best particle farther than 1 m from every true one, and
-/// true landmarks seen at least 3 times with no estimate within 1 m.
-fn spurious_and_lost(stream: &Stream, filter: &FastSlam) -> (usize, usize) {
-    let truth = stream.truth.as_ref().expect("truth");
-    let estimate = filter.estimate();
-    // Compare maps in the frame that best aligns the path with the truth.
-    let pairs: Vec<_> = estimate
-        .trajectory
-        .iter()
-        .zip(&truth.poses)
-        .filter_map(|(e, t)| t.map(|t| (e.translation, t.translation)))
-        .collect();
-    let (rotation, shift) = rigid_alignment(&pairs).expect("poses");
-    let near = |a: &Vector2<f64>, b: &Vector2<f64>| (rotation * a + shift - b).norm() < 1.0;
-    let spurious = estimate
-        .landmarks
-        .iter()
-        .filter(|(_, e)| !truth.landmarks.values().any(|t| near(e, t)))
-        .count();
-    let lost = truth
-        .landmarks
-        .iter()
-        .filter(|(id, _)| {
-            let sightings = truth
-                .associations
-                .iter()
-                .flatten()
-                .filter(|a| **a == Some(**id))
-                .count();
-            sightings >= 3
-        })
-        .filter(|(_, t)| !estimate.landmarks.iter().any(|(_, e)| near(e, t)))
-        .count();
-    (spurious, lost)
-}
-
-#[test]
-fn negative_evidence_removes_clutter_landmarks() {
-    let sim = SimConfig {
-        seed: 5,
-        clutter_rate: 1.0,
-        dt: 1.0,
-        ..SimConfig::default()
-    };
-    let stream = simulate(&sim).expect("valid simulation");
-    let base = FastSlamConfig {
-        particles: 20,
-        mutual_exclusion: true,
-        ..FastSlamConfig::default()
-    };
-    let (without, _) = run_config(&stream, base);
-    let (with, _) = run_config(
-        &stream,
-        FastSlamConfig {
-            negative_evidence: true,
-            log_odds: LogOddsConfig {
-                miss: -0.25,
-                ..LogOddsConfig::default()
-            },
-            ..base
-        },
-    );
-    let (spurious_without, lost_without) = spurious_and_lost(&stream, &without);
-    let (spurious_with, lost_with) = spurious_and_lost(&stream, &with);
-    assert!(
-        spurious_without >= 10,
-        "the clutter must leave landmarks: {spurious_without}"
-    );
-    assert!(
-        (spurious_with as f64) <= 0.7 * spurious_without as f64,
-        "spurious landmarks: {spurious_with} with vs {spurious_without} without"
-    );
-    assert!(
-        lost_with <= lost_without + 3,
-        "true landmarks lost: {lost_with} with vs {lost_without} without"
-    );
 }
 
 #[test]
@@ -243,11 +101,11 @@ fn the_estimate_is_identical_for_one_and_two_threads() {
             .build()
             .expect("thread pool");
         pool.install(|| {
-            let (filter, summary) = run_config(&stream, config);
+            let filter = run_config(&stream, config);
             (
                 filter.estimate(),
                 filter.neff_history().to_vec(),
-                summary.resamples,
+                filter.resamples(),
             )
         })
     };
@@ -262,8 +120,8 @@ fn the_estimate_is_identical_for_one_and_two_threads() {
 fn every_particle_path_is_read_back_from_the_shared_tree() {
     let mut stream = low_noise_loop(4);
     stream.steps.truncate(50);
-    let (filter, summary) = run_config(&stream, known(FastSlamVersion::V1, 20));
-    assert!(summary.resamples > 0);
+    let filter = run_config(&stream, known(FastSlamVersion::V1, 20));
+    assert!(filter.resamples() > 0);
     let paths = filter.particle_paths();
     assert_eq!(paths.len(), 20);
     assert!(paths.iter().all(|p| p.len() == 51));
@@ -359,7 +217,7 @@ fn sparse_looks(seed: u64, sense_every: usize, version: FastSlamVersion) -> (usi
         negative_evidence: true,
         ..known(version, 20)
     };
-    let (filter, _) = run_config(&stream, config);
+    let filter = run_config(&stream, config);
     let truth = stream.truth.as_ref().expect("truth");
     let seen = truth
         .landmarks

@@ -45,10 +45,11 @@ pub struct CompareConfig {
 
 impl Default for CompareConfig {
     /// Every estimator, 100 particles, 20 runs, seed 1, nominal noise, known
-    /// association, RPE over 10 frames, a 3 m map gate, 0.5 s GPS pairing,
-    /// loops of at least 100 steps, about 150 slider frames, a 95% band,
-    /// no time limit, runs in parallel.
+    /// association, the default [`ScoreSettings`] (RPE over 10 frames, a 3 m
+    /// map gate), loops of at least 100 steps, about 150 slider frames, a
+    /// 95% band, no time limit, runs in parallel.
     fn default() -> Self {
+        let score = ScoreSettings::default();
         Self {
             estimators: EstimatorKind::ALL.to_vec(),
             particles: 100,
@@ -56,8 +57,8 @@ impl Default for CompareConfig {
             seed: 1,
             noise_scale: 1.0,
             association: AssociationMode::Known,
-            rpe_delta: RpeDelta::Frames(10),
-            map_gate: 3.0,
+            rpe_delta: score.rpe_delta,
+            map_gate: score.map_gate,
             loop_min_gap: 100,
             slider_frames: 150,
             nees_confidence: 0.95,
