@@ -26,12 +26,20 @@
 //! limit), scores each run ([`results`]) and writes a
 //! report directory ([`report`]: `metrics.json`, `metrics.csv`, TUM
 //! trajectories, SVG and PNG figures, a self-contained `report.html`).
+//!
+//! Cargo features (both off by default, on in the `diptych` command and the
+//! `diptych` facade): `progress`, terminal progress bars of the comparison
+//! ([`Progress`]`::Bars`, indicatif); `figures`, the figures and the HTML
+//! page of the report (`plots`, `bitmap`; plotters, png, ab_glyph). Without
+//! them the metrics, the runner and the report's JSON, CSV and TUM files
+//! are all there.
 
 #![warn(missing_docs)]
 
 pub mod align;
 pub mod association;
 pub mod ate;
+#[cfg(feature = "figures")]
 pub mod bitmap;
 pub mod chi2;
 mod error;
@@ -40,6 +48,7 @@ pub mod hungarian;
 pub mod loop_closure;
 pub mod map;
 pub mod nees;
+#[cfg(feature = "figures")]
 pub mod plots;
 pub mod report;
 pub mod resources;

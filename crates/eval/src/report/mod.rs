@@ -1,6 +1,7 @@
 //! The report of a comparison: `metrics.json`, `metrics.csv`, one TUM
-//! trajectory per estimator (run 0) and of the truth, the figures in SVG
-//! and PNG, and a self-contained `report.html`.
+//! trajectory per estimator (run 0) and of the truth, and, with the cargo
+//! feature `figures`, the figures in SVG and PNG and a self-contained
+//! `report.html`.
 //!
 //! The directory is written whole or not at all: every file goes into a
 //! fresh sibling directory that is renamed onto the target at the end (an
@@ -16,10 +17,12 @@
 //! alignment of poses paired by time stamp); that equality has not yet been
 //! checked with `evo` itself.
 
+#[cfg(feature = "figures")]
 mod html;
 mod table;
 
 use crate::EvalError;
+#[cfg(feature = "figures")]
 use crate::plots::figures;
 use crate::results::{ComparisonResult, METRIC_COLUMNS};
 use crate::runner::{CompareConfig, Progress, run_comparison};
@@ -30,6 +33,7 @@ use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+#[cfg(feature = "figures")]
 pub use html::report_html;
 
 /// Runs the comparison and, when `report_dir` is given, writes its report
@@ -221,9 +225,10 @@ pub fn tum_files(result: &ComparisonResult) -> Vec<(String, String)> {
     files
 }
 
-/// Writes the report of `result` into `dir` (see the module documentation).
+/// Writes the report of `result` into `dir` (see the module documentation):
+/// the metrics, the summary table and the TUM files; with the cargo feature
+/// `figures` also the SVG and PNG figures and `report.html`.
 pub fn write_report(result: &ComparisonResult, dir: &Path) -> Result<(), EvalError> {
-    let figures = figures(result)?;
     let mut files: Vec<(String, Vec<u8>)> = vec![
         ("metrics.json".into(), result.to_json()?.into_bytes()),
         ("metrics.csv".into(), result.to_csv().into_bytes()),
@@ -234,14 +239,18 @@ pub fn write_report(result: &ComparisonResult, dir: &Path) -> Result<(), EvalErr
             .into_iter()
             .map(|(n, t)| (n, t.into_bytes())),
     );
-    for f in &figures {
-        files.push((format!("{}.svg", f.name), f.svg.clone().into_bytes()));
-        files.push((format!("{}.png", f.name), f.png.clone()));
+    #[cfg(feature = "figures")]
+    {
+        let figures = figures(result)?;
+        for f in &figures {
+            files.push((format!("{}.svg", f.name), f.svg.clone().into_bytes()));
+            files.push((format!("{}.png", f.name), f.png.clone()));
+        }
+        files.push((
+            "report.html".into(),
+            report_html(result, &figures)?.into_bytes(),
+        ));
     }
-    files.push((
-        "report.html".into(),
-        report_html(result, &figures)?.into_bytes(),
-    ));
     write_directory(dir, &files)
 }
 

@@ -3,7 +3,9 @@
 
 use super::config::CompareConfig;
 use crate::estimators::EstimatorKind;
+#[cfg(feature = "progress")]
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+#[cfg(feature = "progress")]
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -29,7 +31,9 @@ pub enum Progress {
     /// Not at all.
     #[default]
     Quiet,
-    /// One bar per estimator (over all runs) in this set of bars.
+    /// One bar per estimator (over all runs) in this set of bars (cargo
+    /// feature `progress`).
+    #[cfg(feature = "progress")]
     Bars(MultiProgress),
     /// A callback after every step of every estimator (from any thread).
     Callback(ProgressCallback),
@@ -37,19 +41,23 @@ pub enum Progress {
 
 /// The runner's side of [`Progress`].
 pub(super) struct Reporter {
+    #[cfg(feature = "progress")]
     bars: BTreeMap<EstimatorKind, ProgressBar>,
     callback: Option<ProgressCallback>,
 }
 
 impl Reporter {
+    #[cfg_attr(not(feature = "progress"), expect(unused_variables))]
     pub(super) fn new(progress: &Progress, config: &CompareConfig, steps: usize) -> Self {
         let mut reporter = Self {
+            #[cfg(feature = "progress")]
             bars: BTreeMap::new(),
             callback: None,
         };
         match progress {
             Progress::Quiet => {}
             Progress::Callback(f) => reporter.callback = Some(f.clone()),
+            #[cfg(feature = "progress")]
             Progress::Bars(multi) => {
                 let style = ProgressStyle::with_template(
                     "{prefix:>10} [{bar:30}] {pos}/{len} steps {elapsed}<{eta}",
@@ -69,6 +77,7 @@ impl Reporter {
     }
 
     pub(super) fn tick(&self, event: ProgressEvent) {
+        #[cfg(feature = "progress")]
         if let Some(bar) = self.bars.get(&event.estimator) {
             bar.inc(1);
         }
@@ -78,6 +87,7 @@ impl Reporter {
     }
 
     pub(super) fn finish(&self) {
+        #[cfg(feature = "progress")]
         for bar in self.bars.values() {
             bar.finish();
         }
