@@ -9,7 +9,7 @@ use diptych_core::{OnlineEstimator, PoseGraph, Stream};
 use diptych_datasets::format::write_atomically;
 use diptych_datasets::source::Dataset;
 use diptych_datasets::tum::{trajectory_from_graph, write_trajectory_file};
-use diptych_eval::relabel_stream;
+use diptych_eval::{relabel_stream, time_stats};
 use diptych_smoother::init::{InitStrategy, initialise};
 use diptych_smoother::isam2::{
     Association, Factorization, Isam2Estimator, Isam2EstimatorConfig, Isam2Params,
@@ -94,13 +94,13 @@ fn batch_optimum(graph: &PoseGraph) -> Result<f64, CliError> {
     Ok(report.final_cost)
 }
 
-fn percentile_ms(times: &mut [f64], p: f64) -> f64 {
-    if times.is_empty() {
-        return 0.0;
-    }
-    times.sort_by(f64::total_cmp);
-    let rank = ((p * times.len() as f64).ceil() as usize).clamp(1, times.len());
-    1e3 * times[rank - 1]
+/// Mean, 99th percentile and largest step time, ms, by diptych-eval's
+/// [`time_stats`] (the nearest-rank p99 of `diptych compare`); zeros
+/// without steps.
+fn step_ms(times: &[Duration]) -> (f64, f64, f64) {
+    time_stats(times).map_or((0.0, 0.0, 0.0), |t| {
+        (1e3 * t.mean, 1e3 * t.p99, 1e3 * t.max)
+    })
 }
 
 fn write_trace(args: &IncrementalArgs, csv: &str) -> Result<(), CliError> {
@@ -163,10 +163,10 @@ fn replay(args: &IncrementalArgs, name: &str, graph: &PoseGraph) -> Result<Repor
     })
 }
 
-/// One pass of the online estimator over a stream: each step's time, s,
-/// and the variables relinearised, summed.
+/// One pass of the online estimator over a stream: each step's time and
+/// the variables relinearised, summed.
 struct Pass {
-    times: Vec<f64>,
+    times: Vec<Duration>,
     total_s: f64,
     relinearized_total: usize,
 }
@@ -189,13 +189,13 @@ fn run_pass(
         estimator
             .step(step)
             .map_err(|e| CliError::msg(format!("{name}: {e}")))?;
-        let dt = t.elapsed().as_secs_f64();
+        let dt = t.elapsed();
         times.push(dt);
         let relinearized = estimator
             .last_update()
             .map_or(0, |u| u.variables_relinearized);
         relinearized_total += relinearized;
-        let _ = writeln!(csv, "{},{},{relinearized}", k + 1, 1e3 * dt);
+        let _ = writeln!(csv, "{},{},{relinearized}", k + 1, 1e3 * dt.as_secs_f64());
         bar.set_position(k as u64 + 1);
     }
     let total_s = start.elapsed().as_secs_f64();
@@ -205,14 +205,6 @@ fn run_pass(
         total_s,
         relinearized_total,
     })
-}
-
-fn mean_ms(times: &[f64]) -> f64 {
-    1e3 * times.iter().sum::<f64>() / times.len().max(1) as f64
-}
-
-fn max_ms(times: &[f64]) -> f64 {
-    1e3 * times.iter().copied().fold(0.0, f64::max)
 }
 
 /// iSAM2 on `stream` relabelled with the associations `first` chose, under
@@ -232,7 +224,7 @@ fn known_replay(
         association: Association::Known,
         ..*first.config()
     });
-    let mut pass = run_pass(
+    let pass = run_pass(
         &mut replay,
         name,
         &relabelled,
@@ -243,11 +235,12 @@ fn known_replay(
         .isam()
         .cost()
         .map_err(|e| CliError::msg(e.to_string()))?;
+    let (mean_step_ms, p99_step_ms, max_step_ms) = step_ms(&pass.times);
     Ok(KnownReplay {
         total_s: pass.total_s,
-        mean_step_ms: mean_ms(&pass.times),
-        p99_step_ms: percentile_ms(&mut pass.times, 0.99),
-        max_step_ms: max_ms(&pass.times),
+        mean_step_ms,
+        p99_step_ms,
+        max_step_ms,
         final_cost,
         time_ratio: first_total_s / pass.total_s,
     })
@@ -280,7 +273,7 @@ fn online(args: &IncrementalArgs, name: &str, stream: &Stream) -> Result<Report,
     };
     let mut estimator = Isam2Estimator::new(config);
     let mut csv = String::from("step,time_ms,relinearized\n");
-    let mut pass = run_pass(&mut estimator, name, stream, args.quiet, &mut csv)?;
+    let pass = run_pass(&mut estimator, name, stream, args.quiet, &mut csv)?;
     write_trace(args, &csv)?;
     let estimate = estimator.estimate();
     if let Some(path) = &args.tum {
@@ -292,6 +285,7 @@ fn online(args: &IncrementalArgs, name: &str, stream: &Stream) -> Result<Report,
         .isam()
         .cost()
         .map_err(|e| CliError::msg(e.to_string()))?;
+    let (mean_step_ms, p99_step_ms, max_step_ms) = step_ms(&pass.times);
     let known_replay = args
         .known_replay
         .then(|| known_replay(args, name, stream, &estimator, pass.total_s))
@@ -304,9 +298,9 @@ fn online(args: &IncrementalArgs, name: &str, stream: &Stream) -> Result<Report,
         batch_cost: None,
         relinearized_cost: None,
         total_s: pass.total_s,
-        mean_step_ms: mean_ms(&pass.times),
-        p99_step_ms: percentile_ms(&mut pass.times, 0.99),
-        max_step_ms: max_ms(&pass.times),
+        mean_step_ms,
+        p99_step_ms,
+        max_step_ms,
         relinearized_total: pass.relinearized_total,
         cliques_reeliminated_total: None,
         variables_reeliminated_total: None,
