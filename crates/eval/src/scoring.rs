@@ -121,8 +121,9 @@ pub fn score_estimate(
 }
 
 /// Scores the final estimate of an online estimator that has run over
-/// `stream` ([`score_estimate`] of its [`OnlineEstimator::estimate`](diptych_core::OnlineEstimator::estimate) and
-/// its [`TrackedEstimator::chosen_associations`]).
+/// `stream`: [`score_estimate`] of its
+/// [`OnlineEstimator::estimate`](diptych_core::OnlineEstimator::estimate)
+/// and its [`TrackedEstimator::chosen_associations`].
 pub fn score_online(
     stream: &Stream,
     estimator: &dyn TrackedEstimator,

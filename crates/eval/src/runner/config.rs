@@ -38,7 +38,8 @@ pub struct CompareConfig {
     #[serde(default)]
     pub time_limit: Option<f64>,
     /// Runs, and the estimators of each run, one after another rather than
-    /// in parallel; needed for [`RunMetrics::peak_memory_bytes`](crate::results::RunMetrics::peak_memory_bytes).
+    /// in parallel; needed for
+    /// [`RunMetrics::peak_memory_bytes`](crate::results::RunMetrics::peak_memory_bytes).
     #[serde(default)]
     pub sequential: bool,
 }
@@ -69,7 +70,8 @@ impl Default for CompareConfig {
 }
 
 impl CompareConfig {
-    /// The settings of the final-estimate metrics ([`score_estimate`](crate::scoring::score_estimate)).
+    /// The settings of the final-estimate metrics
+    /// ([`score_estimate`](crate::scoring::score_estimate)).
     pub fn score_settings(&self) -> ScoreSettings {
         ScoreSettings {
             rpe_delta: self.rpe_delta,

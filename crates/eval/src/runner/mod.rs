@@ -5,7 +5,7 @@
 //! `seed + r`); under [`AssociationMode::Known`] observations without a
 //! landmark id are then dropped. Every online estimator of the run consumes
 //! that same stream step by step (their own randomness is seeded with
-//! `seed + r` too), recording after each step the [`Snapshot`](crate::estimators::Snapshot) of its
+//! `seed + r` too), recording after each step the [`Snapshot`] of its
 //! current pose and the step's wall-clock time; particle filters also keep
 //! their particles at the recorded steps of run 0 (a decimated set for the
 //! report's slider, and the steps just before and at the loop closure). The
@@ -13,7 +13,7 @@
 //! ([`stream_to_pose_graph`]) once, by Levenberg-Marquardt started from the
 //! cheapest initial values available in that graph: dead reckoning, or the
 //! final estimate of one of the run's online estimators (usually iSAM2's)
-//! as a warm start ([`BatchStart`](crate::results::BatchStart)). From dead reckoning alone the solve can
+//! as a warm start ([`BatchStart`]). From dead reckoning alone the solve can
 //! land in a local minimum on long real runs (MRCLAM), and chordal
 //! initialisation does not help there: on a landmark graph it sees only the
 //! odometry chain, which is dead reckoning again. The batch time is that of
@@ -24,7 +24,7 @@
 //! depend on the thread count. With [`CompareConfig::sequential`] they run
 //! one after another instead (each estimator keeps its own internal
 //! parallelism), which is slower but measures each estimator's peak memory
-//! ([`RunMetrics::peak_memory_bytes`](crate::results::RunMetrics::peak_memory_bytes)) and times it without contention from
+//! ([`RunMetrics::peak_memory_bytes`]) and times it without contention from
 //! the others. [`CompareConfig::time_limit`] caps each estimator's
 //! wall-clock time on a run ([`RunStatus::TimedOut`]).
 //!
@@ -35,13 +35,18 @@
 //! the weighted sample covariance of the particle poses after the update,
 //! before resampling; EKF-SLAM: its pose block). A degenerate covariance
 //! gives no NEES ([`RunRecord::nees_degenerate`]). Over runs, the NEES at
-//! each pose is averaged over the runs that have one ([`NeesOverTime`](crate::results::NeesOverTime)).
+//! each pose is averaged over the runs that have one ([`NeesOverTime`]).
 //!
 //! One job per file: `config` (what to run), `progress` (how progress
 //! is shown), `prepare` (each run's stream), `online` (driving an online
 //! estimator, metering its memory), `batch` (the batch smoother's graph
 //! and warm start), `score` (the metrics of a run) and `notes` (the prose
 //! notes of a result).
+//!
+//! [`Snapshot`]: crate::estimators::Snapshot
+//! [`BatchStart`]: crate::results::BatchStart
+//! [`RunMetrics::peak_memory_bytes`]: crate::results::RunMetrics::peak_memory_bytes
+//! [`NeesOverTime`]: crate::results::NeesOverTime
 
 mod batch;
 mod config;
