@@ -15,7 +15,9 @@
 //! ([`ate`]), relative pose error ([`rpe`]), landmark map error after a gated
 //! Hungarian assignment ([`map`], [`mod@hungarian`]), NEES with chi-square bounds
 //! ([`mod@nees`], [`chi2`]), data-association accuracy ([`association`]), and time
-//! and memory ([`resources`]).
+//! and memory ([`resources`]). [`scoring`] applies them to one final
+//! estimate of a stream; the runner and every command that prints one of
+//! these metrics go through it.
 //!
 //! The side-by-side comparison: [`compare`] runs every chosen estimator
 //! ([`EstimatorKind`]) on the same steps of a [`StreamSource`] over Monte
@@ -24,12 +26,20 @@
 //! limit), scores each run ([`results`]) and writes a
 //! report directory ([`report`]: `metrics.json`, `metrics.csv`, TUM
 //! trajectories, SVG and PNG figures, a self-contained `report.html`).
+//!
+//! Cargo features (both off by default, on in the `diptych` command and the
+//! `diptych` facade): `progress`, terminal progress bars of the comparison
+//! ([`Progress`]`::Bars`, indicatif); `figures`, the figures and the HTML
+//! page of the report (`plots`, `bitmap`; plotters, png, ab_glyph). Without
+//! them the metrics, the runner and the report's JSON, CSV and TUM files
+//! are all there.
 
 #![warn(missing_docs)]
 
 pub mod align;
 pub mod association;
 pub mod ate;
+#[cfg(feature = "figures")]
 pub mod bitmap;
 pub mod chi2;
 mod error;
@@ -38,12 +48,14 @@ pub mod hungarian;
 pub mod loop_closure;
 pub mod map;
 pub mod nees;
+#[cfg(feature = "figures")]
 pub mod plots;
 pub mod report;
 pub mod resources;
 pub mod results;
 pub mod rpe;
 pub mod runner;
+pub mod scoring;
 pub mod source;
 
 pub use align::{AlignmentMode, Similarity, umeyama};
@@ -70,6 +82,7 @@ pub use resources::{
 pub use results::{BatchStart, ComparisonResult, NeesOverTime, RunMetrics, RunRecord, RunStatus};
 pub use rpe::{Rpe, RpeDelta, rpe_se2, rpe_se3};
 pub use runner::{CompareConfig, Progress, ProgressEvent, relabel_stream, run_comparison};
+pub use scoring::{EstimateScore, ScoreSettings, pose_times, score_estimate, score_online};
 pub use source::StreamSource;
 
 /// Why a metric cannot be computed from its inputs.
