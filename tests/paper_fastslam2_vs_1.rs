@@ -2,8 +2,9 @@
 //! with very few particles FastSLAM 2.0 is far more accurate than 1.0, and
 //! 2.0 with one particle is about as accurate as 1.0 with many.
 
+use diptych::core::Association;
 use diptych::datasets::simulator::{SimConfig, simulate};
-use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, run};
+use diptych::fastslam::{FastSlam, FastSlamConfig, FastSlamVersion, run};
 
 /// Mean ATE (m) over seeds 1 to 4 on `sim:loop`, known association.
 fn mean_ate(version: FastSlamVersion, particles: usize) -> f64 {
@@ -20,7 +21,7 @@ fn mean_ate(version: FastSlamVersion, particles: usize) -> f64 {
             let config = FastSlamConfig {
                 version,
                 particles,
-                association: AssociationRule::Known,
+                association: Association::known(),
                 seed,
                 ..FastSlamConfig::default()
             };

@@ -3,11 +3,12 @@
 //! ones, and on MRCLAM (a camera that detects a landmark in view on a
 //! quarter to a half of its frames) it no longer deletes real landmarks.
 
+use diptych::core::Association;
 use diptych::core::{OnlineEstimator, Stream};
 use diptych::datasets::simulator::{SimConfig, simulate};
 use diptych::datasets::stream_embedded::embedded_stream;
 use diptych::eval::{AlignmentMode, ate_se2, map_error, pair_with_truth};
-use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, run};
+use diptych::fastslam::{FastSlam, FastSlamConfig, FastSlamVersion, run};
 use std::collections::BTreeMap;
 
 /// Matched and spurious landmarks of the best particle (one-to-one
@@ -83,7 +84,7 @@ fn negative_evidence_keeps_the_mrclam_landmarks() {
     let config = FastSlamConfig {
         version: FastSlamVersion::V2,
         particles: 20,
-        association: AssociationRule::Known,
+        association: Association::known(),
         ..FastSlamConfig::default()
     };
     let landmarks_and_ate = |negative_evidence| {

@@ -6,11 +6,11 @@
 //! Writes `loop-closure/{results.json,loop_closure.svg,loop_closure.png}`.
 
 use crate::{AnyResult, Options, SEED, create_dir, describe};
+use diptych::core::Association;
 use diptych::core::{OnlineEstimator, Stream};
 use diptych::eval::estimators::{EstimatorSettings, online_estimator};
 use diptych::eval::{
-    AssociationMode, CompareConfig, EstimatorKind, Progress, StreamSource, chi2_quantile, compare,
-    find_loop_closure,
+    CompareConfig, EstimatorKind, Progress, StreamSource, chi2_quantile, compare, find_loop_closure,
 };
 use diptych::geometry::Se2;
 use serde_json::json;
@@ -127,7 +127,7 @@ fn around_closure(
 ) -> AnyResult<RunBeliefs> {
     let settings = EstimatorSettings {
         particles: PARTICLES,
-        association: AssociationMode::Known,
+        association: Association::known(),
         seed: SEED.wrapping_add(run as u64),
     };
     let mut estimator =

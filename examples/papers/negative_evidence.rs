@@ -13,12 +13,11 @@ use crate::odometry_noise::{
     PARK_BLOCK, median, parallel_map, park_world, prefix, tick_label, victoria_park,
 };
 use crate::{AnyResult, COLOURS, Options, SEED, create_dir, register_font, stats_json};
+use diptych::core::Association;
 use diptych::core::{OnlineEstimator, Stream};
 use diptych::datasets::simulator::simulate;
 use diptych::eval::{AlignmentMode, ate_se2, map_error, pair_with_truth};
-use diptych::fastslam::{
-    AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, run as run_filter,
-};
+use diptych::fastslam::{FastSlam, FastSlamConfig, FastSlamVersion, run as run_filter};
 use nalgebra::Vector2;
 use plotters::prelude::*;
 use serde_json::json;
@@ -71,7 +70,7 @@ fn filter_config(negative_evidence: bool, seed: u64) -> FastSlamConfig {
     FastSlamConfig {
         version: FastSlamVersion::V2,
         particles: PARTICLES,
-        association: AssociationRule::MaximumLikelihood,
+        association: Association::maximum_likelihood(),
         negative_evidence,
         seed,
         ..FastSlamConfig::default()

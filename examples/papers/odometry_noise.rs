@@ -21,12 +21,12 @@
 //!   noise, the total is `s` times it, as assumed.
 
 use crate::{AnyResult, COLOURS, Options, SEED, create_dir, describe, register_font, stats_json};
+use diptych::core::Association;
 use diptych::core::{Sensor, SensorKind, Stream, StreamMotion};
 use diptych::datasets::simulator::{ControlKind, LandmarkField, Route, SimConfig, SimWorld};
 use diptych::eval::source::perturbed;
 use diptych::eval::{
-    AssociationMode, CompareConfig, ComparisonResult, EstimatorKind, Progress, StreamSource,
-    run_comparison,
+    CompareConfig, ComparisonResult, EstimatorKind, Progress, StreamSource, run_comparison,
 };
 use nalgebra::Matrix2;
 use plotters::prelude::*;
@@ -270,7 +270,7 @@ fn config(estimators: Vec<EstimatorKind>, runs: usize, seed: u64) -> CompareConf
         particles: PARTICLES,
         runs,
         seed,
-        association: AssociationMode::MaximumLikelihood,
+        association: Association::maximum_likelihood(),
         ..CompareConfig::default()
     }
 }

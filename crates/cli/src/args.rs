@@ -1,6 +1,7 @@
 //! Command-line arguments.
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use diptych_core::{Association, AssociationError, Exclusion, Gates, Rule};
 use std::path::PathBuf;
 
 /// diptych: a factor-graph smoother and a FastSLAM particle filter, side by side.
@@ -128,9 +129,9 @@ pub struct CompareArgs {
     /// a recorded dataset's controls; at least 1 there).
     #[arg(long, default_value_t = 1.0)]
     pub noise_scale: f64,
-    /// Data association: known (where the dataset has ids) or ml.
-    #[arg(long)]
-    pub association: Option<String>,
+    /// Data association (the same for every estimator).
+    #[command(flatten)]
+    pub association: AssociationArgs,
     /// Stop an estimator whose wall-clock time on a run exceeds this and
     /// report it as timed out (checked between steps).
     #[arg(long, value_name = "SECONDS")]
@@ -186,6 +187,9 @@ pub struct IncrementalArgs {
     /// as known, and report that replay's time beside the first run's.
     #[arg(long)]
     pub known_replay: bool,
+    /// Data association on a step stream.
+    #[command(flatten)]
+    pub association: AssociationArgs,
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
@@ -346,15 +350,49 @@ pub struct OptimizeArgs {
     pub quiet: bool,
 }
 
-/// Data association choice.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum AssociationChoice {
-    /// From the dataset.
-    Known,
-    /// Maximum likelihood with a new-landmark threshold.
-    Ml,
-    /// Sampled by likelihood.
-    Mc,
+/// The data association every estimator of a command is given.
+#[derive(Debug, Args)]
+pub struct AssociationArgs {
+    /// Data association: known (the dataset's ids), ml (maximum
+    /// likelihood) or mc (Monte Carlo, FastSLAM only); default known where
+    /// every observation has a landmark id, else ml.
+    #[arg(long, value_parser = clap::value_parser!(Rule))]
+    pub association: Option<Rule>,
+    /// Mutual exclusion among the observations of one step: off, greedy or
+    /// optimal.
+    #[arg(long, default_value = "off", value_parser = clap::value_parser!(Exclusion))]
+    pub exclusion: Exclusion,
+    /// Squared Mahalanobis distance at or below which an observation is
+    /// matched (default: the 0.99 quantile of chi-square(2), 9.21).
+    #[arg(long)]
+    pub match_gate: Option<f64>,
+    /// Squared Mahalanobis distance beyond which an observation starts a new
+    /// landmark (default: the 0.999 quantile of chi-square(2), 13.8).
+    #[arg(long)]
+    pub new_landmark_gate: Option<f64>,
+}
+
+impl AssociationArgs {
+    /// The setting: the rule asked for (or `known` when `all_known`, else
+    /// `ml`), the exclusion, and the default gates unless given.
+    pub fn setting(&self, all_known: bool) -> Result<Association, AssociationError> {
+        let rule = self.association.unwrap_or(if all_known {
+            Rule::Known
+        } else {
+            Rule::MaximumLikelihood
+        });
+        let defaults = Gates::default();
+        let setting = Association {
+            rule,
+            exclusion: self.exclusion,
+            gates: Gates {
+                matched: self.match_gate.unwrap_or(defaults.matched),
+                new_landmark: self.new_landmark_gate.unwrap_or(defaults.new_landmark),
+            },
+        };
+        setting.validate()?;
+        Ok(setting)
+    }
 }
 
 /// Resampling scheme.
@@ -383,11 +421,8 @@ pub struct FastslamArgs {
     #[arg(long, default_value_t = 100)]
     pub particles: usize,
     /// Data association.
-    #[arg(long, value_enum)]
-    pub association: Option<AssociationChoice>,
-    /// Mutual exclusion among the observations of one step.
-    #[arg(long)]
-    pub mutex: bool,
+    #[command(flatten)]
+    pub association: AssociationArgs,
     /// Negative evidence (landmark existence log-odds).
     #[arg(long)]
     pub negative_evidence: bool,

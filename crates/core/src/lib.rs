@@ -10,12 +10,15 @@
 //!   made from the resulting pose), its [`StreamMotion`] and [`Sensor`], and
 //!   [`GroundTruth`]; [`stream_graph`] turns a stream into its factors.
 //! - Online estimation: the [`OnlineEstimator`] trait and its [`Estimate`].
+//! - Data association ([`association`]): the setting every estimator takes,
+//!   the gates, the choice rules and the optimal assignment.
 //!
 //! Conventions: poses are `world_from_body`; an edge `i -> j` measures
 //! `T_i^-1 T_j`; information matrices are stored in the tangent order of the
 //! variable (`[x, y, theta]` for SE2, `[omega, v]` for SE3, GTSAM's order).
 //! Units: metres, radians, seconds.
 
+pub mod association;
 pub mod error;
 pub mod estimator;
 pub mod graph;
@@ -23,6 +26,7 @@ pub mod graph_ops;
 pub mod stream;
 pub mod stream_graph;
 
+pub use association::{Association, AssociationError, Exclusion, Gates, Rule};
 pub use error::InvalidData;
 pub use estimator::{Estimate, EstimatorError, OnlineEstimator, ParticleState};
 pub use graph::{Factor, FactorKind, PoseGraph, Value, VarId};

@@ -1,70 +1,35 @@
 //! Configuration of [`crate::EkfSlam`].
 
+use diptych_core::association::{Association, AssociationError, Exclusion, Rule};
 use serde::{Deserialize, Serialize};
-
-/// The `p`-quantile of the chi-square distribution with 2 degrees of freedom,
-/// `-2 ln(1 - p)` (exact: `chi^2(2)` is exponential with mean 2). The
-/// Mahalanobis distance squared of a 2-D innovation follows `chi^2(2)`.
-/// Returns NaN for `p` outside [0, 1).
-pub fn chi2_2dof_quantile(p: f64) -> f64 {
-    if (0.0..1.0).contains(&p) {
-        -2.0 * (-p).ln_1p()
-    } else {
-        f64::NAN
-    }
-}
-
-/// How observations are matched to landmarks of the state.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub enum Association {
-    /// Use each observation's `landmark` id (Probabilistic Robotics table
-    /// 10.1). An observation without an id is rejected; an unseen id becomes
-    /// a new landmark. With `gate = Some(g)`, an observation of a known
-    /// landmark whose Mahalanobis distance squared `nu^T S^-1 nu` exceeds `g`
-    /// is rejected as an outlier.
-    Known {
-        /// Outlier gate on `nu^T S^-1 nu`, or `None` for no gate.
-        gate: Option<f64>,
-    },
-    /// Maximum-likelihood association (table 10.2): the landmark with the
-    /// smallest `d^2 = nu^T S^-1 nu`. `d^2 <= gate`: matched. `d^2 >
-    /// new_landmark` (or no landmark yet): a new landmark. In between: the
-    /// observation is ambiguous and rejected.
-    MaximumLikelihood {
-        /// Acceptance gate on `d^2` (a chi-square(2) quantile).
-        gate: f64,
-        /// Threshold on the smallest `d^2` above which a new landmark is made.
-        new_landmark: f64,
-        /// When true, the observations of one step are matched jointly and
-        /// greedily in increasing `d^2`, each landmark to at most one
-        /// observation, all against the predicted state; when false, each
-        /// observation is matched in turn against the state updated by the
-        /// ones before it (as table 10.2).
-        mutual_exclusion: bool,
-    },
-}
 
 /// Settings of the filter.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EkfConfig {
-    /// The data-association strategy.
+    /// The data association. Known: each observation's `landmark` id
+    /// (Probabilistic Robotics table 10.1); an observation without an id is
+    /// rejected, an unseen id becomes a new landmark. Maximum likelihood
+    /// (table 10.2): the landmark of smallest `d^2 = nu^T S^-1 nu`, decided
+    /// by the setting's gates; without exclusion each observation is matched
+    /// in turn against the state updated by the ones before it (as table
+    /// 10.2); with exclusion (greedy or optimal) the observations of one
+    /// step are matched jointly against the predicted state, each landmark
+    /// to at most one observation. Monte Carlo is not supported.
     pub association: Association,
+    /// Under known association, an outlier gate: an observation of a known
+    /// landmark whose `d^2` exceeds it is rejected (`None`: no gate).
+    pub known_gate: Option<f64>,
 }
 
 /// A configuration that cannot work.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
-    /// A gate or threshold is not positive and finite.
-    #[error("{0} must be positive and finite")]
-    NotPositive(&'static str),
-    /// The new-landmark threshold is below the acceptance gate.
-    #[error("new-landmark threshold {new_landmark} is below the gate {gate}")]
-    ThresholdBelowGate {
-        /// The acceptance gate.
-        gate: f64,
-        /// The new-landmark threshold.
-        new_landmark: f64,
-    },
+    /// The known-association outlier gate is not positive and finite.
+    #[error("the known-association gate must be positive and finite")]
+    KnownGate,
+    /// The association setting is invalid or not supported by the EKF.
+    #[error(transparent)]
+    Association(#[from] AssociationError),
 }
 
 impl EkfConfig {
@@ -78,7 +43,8 @@ impl EkfConfig {
     /// sightings from step 598 on).
     pub fn known() -> Self {
         Self {
-            association: Association::Known { gate: None },
+            association: Association::known(),
+            known_gate: None,
         }
     }
 
@@ -87,79 +53,74 @@ impl EkfConfig {
     /// ids may be wrong.
     pub fn known_gated() -> Self {
         Self {
-            association: Association::Known {
-                gate: Some(chi2_2dof_quantile(1.0 - 1e-9)),
-            },
+            association: Association::known(),
+            known_gate: diptych_models::chi2_quantile(1.0 - 1e-9, 2.0).ok(),
         }
     }
 
-    /// Maximum-likelihood association with the gate at the 0.99 quantile of
-    /// `chi^2(2)` (9.21), new landmarks above the `1 - 1e-4` quantile (18.4),
-    /// and mutual exclusion on.
+    /// Maximum-likelihood association with the default gates
+    /// ([`diptych_core::Gates::default`]) and greedy mutual exclusion.
     pub fn maximum_likelihood() -> Self {
+        Self::with(Association::maximum_likelihood().with_exclusion(Exclusion::Greedy))
+    }
+
+    /// `association`, without a known-association gate.
+    pub fn with(association: Association) -> Self {
         Self {
-            association: Association::MaximumLikelihood {
-                gate: chi2_2dof_quantile(0.99),
-                new_landmark: chi2_2dof_quantile(1.0 - 1e-4),
-                mutual_exclusion: true,
-            },
+            association,
+            known_gate: None,
         }
     }
 
-    /// Checks gates and thresholds.
+    /// Checks the gates; Monte Carlo association is an
+    /// [`AssociationError::Unsupported`] error.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let positive = |v: f64| v > 0.0 && v.is_finite();
-        match self.association {
-            Association::Known { gate: Some(g) } if !positive(g) => {
-                Err(ConfigError::NotPositive("gate"))
-            }
-            Association::Known { .. } => Ok(()),
-            Association::MaximumLikelihood { gate, .. } if !positive(gate) => {
-                Err(ConfigError::NotPositive("gate"))
-            }
-            Association::MaximumLikelihood { new_landmark, .. } if !positive(new_landmark) => {
-                Err(ConfigError::NotPositive("new_landmark"))
-            }
-            Association::MaximumLikelihood {
-                gate, new_landmark, ..
-            } if new_landmark < gate => Err(ConfigError::ThresholdBelowGate { gate, new_landmark }),
-            Association::MaximumLikelihood { .. } => Ok(()),
+        if self.known_gate.is_some_and(|g| !(g > 0.0 && g.is_finite())) {
+            return Err(ConfigError::KnownGate);
         }
+        if self.association.rule == Rule::MonteCarlo {
+            return Err(AssociationError::Unsupported {
+                estimator: "ekf",
+                what: "Monte Carlo association",
+            }
+            .into());
+        }
+        Ok(self.association.validate()?)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn two_dof_quantiles_match_tables() {
-        assert!((chi2_2dof_quantile(0.95) - 5.991).abs() < 1e-3);
-        assert!((chi2_2dof_quantile(0.99) - 9.210).abs() < 1e-3);
-        assert!(chi2_2dof_quantile(1.0).is_nan());
-    }
+    use diptych_core::Gates;
 
     #[test]
     fn validation_rejects_inconsistent_thresholds() {
         assert_eq!(EkfConfig::known().validate(), Ok(()));
         assert_eq!(EkfConfig::known_gated().validate(), Ok(()));
         assert_eq!(EkfConfig::maximum_likelihood().validate(), Ok(()));
-        let swapped = EkfConfig {
-            association: Association::MaximumLikelihood {
-                gate: 10.0,
-                new_landmark: 5.0,
-                mutual_exclusion: false,
-            },
+        let gated = EkfConfig::known_gated().known_gate.expect("a gate");
+        assert!((gated - 41.45).abs() < 0.01, "{gated}");
+        let mut swapped = EkfConfig::maximum_likelihood();
+        swapped.association.gates = Gates {
+            matched: 10.0,
+            new_landmark: 5.0,
         };
         assert!(matches!(
             swapped.validate(),
-            Err(ConfigError::ThresholdBelowGate { .. })
+            Err(ConfigError::Association(AssociationError::Gates { .. }))
         ));
         let bad = EkfConfig {
-            association: Association::Known {
-                gate: Some(f64::NAN),
-            },
+            known_gate: Some(f64::NAN),
+            ..EkfConfig::known()
         };
-        assert_eq!(bad.validate(), Err(ConfigError::NotPositive("gate")));
+        assert_eq!(bad.validate(), Err(ConfigError::KnownGate));
+        let sampled = EkfConfig::with(Association::monte_carlo());
+        assert!(matches!(
+            sampled.validate(),
+            Err(ConfigError::Association(
+                AssociationError::Unsupported { .. }
+            ))
+        ));
     }
 }

@@ -1,6 +1,7 @@
 //! The filter: prediction, update, augmentation and association.
 
-use crate::config::{Association, ConfigError, EkfConfig};
+use crate::config::{ConfigError, EkfConfig};
+use diptych_core::association::{Choice, Exclusion, Gates, Rule, Verdict, decide_by_distance};
 use diptych_core::{Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream};
 use diptych_geometry::Se2;
 use diptych_models::world::{
@@ -72,13 +73,6 @@ struct Innovation {
 }
 
 /// What maximum-likelihood association makes of an observation's smallest `d^2`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Verdict {
-    Match,
-    NewLandmark,
-    Reject,
-}
-
 impl EkfSlam {
     /// A filter with `config`; errors for inconsistent gates.
     pub fn new(config: EkfConfig) -> Result<Self, ConfigError> {
@@ -139,7 +133,7 @@ impl OnlineEstimator for EkfSlam {
         };
         let index = filter.as_ref().map_or(1, |f| f.associations.len() + 1);
         filter
-            .and_then(|f| f.step(step, &config.association))
+            .and_then(|f| f.step(step, &config))
             .map_err(|message| EstimatorError {
                 estimator: "ekf".into(),
                 step: index,
@@ -219,7 +213,7 @@ impl Filter {
             .into_owned()
     }
 
-    fn step(&mut self, step: &Step, association: &Association) -> Result<(), String> {
+    fn step(&mut self, step: &Step, config: &EkfConfig) -> Result<(), String> {
         if let Some(i) = step
             .observations
             .iter()
@@ -230,18 +224,13 @@ impl Filter {
         for control in &step.controls {
             self.predict(control)?;
         }
-        let decided = match *association {
-            Association::Known { gate } => self.observe_known(&step.observations, gate),
-            Association::MaximumLikelihood {
-                gate,
-                new_landmark,
-                mutual_exclusion: false,
-            } => self.observe_sequential(&step.observations, gate, new_landmark),
-            Association::MaximumLikelihood {
-                gate,
-                new_landmark,
-                mutual_exclusion: true,
-            } => self.observe_exclusive(&step.observations, gate, new_landmark),
+        let association = &config.association;
+        let decided = match (association.rule, association.exclusion) {
+            (Rule::Known, _) => self.observe_known(&step.observations, config.known_gate),
+            (_, Exclusion::Off) => self.observe_sequential(&step.observations, &association.gates),
+            (_, exclusion) => {
+                self.observe_exclusive(&step.observations, &association.gates, exclusion)
+            }
         };
         self.associations.push(decided);
         self.trajectory.push(self.pose());
@@ -451,33 +440,19 @@ impl Filter {
             .min_by(|a, b| a.distance_squared.total_cmp(&b.distance_squared))
     }
 
-    fn decide(best: Option<f64>, gate: f64, new_landmark: f64) -> Verdict {
-        match best {
-            None => Verdict::NewLandmark,
-            Some(d2) if d2 > new_landmark => Verdict::NewLandmark,
-            Some(d2) if d2 > gate => Verdict::Reject,
-            Some(_) => Verdict::Match,
-        }
-    }
-
     /// Table 10.2: each observation against the state updated by the ones before it.
     fn observe_sequential(
         &mut self,
         observations: &[Observation],
-        gate: f64,
-        new_landmark: f64,
+        gates: &Gates,
     ) -> Vec<Option<u64>> {
         observations
             .iter()
             .map(|o| {
                 let best = self.best_match(&o.z);
-                match Self::decide(
-                    best.as_ref().map(|b| b.distance_squared),
-                    gate,
-                    new_landmark,
-                ) {
+                match gates.verdict(best.as_ref().map(|b| b.distance_squared)) {
                     Verdict::NewLandmark => self.augment_new(&o.z),
-                    Verdict::Reject => None,
+                    Verdict::Ambiguous => None,
                     Verdict::Match => best.map(|b| {
                         self.update(&b);
                         self.ids[b.slot]
@@ -487,52 +462,43 @@ impl Filter {
             .collect()
     }
 
-    /// Mutual exclusion: all pairs within the gate, taken greedily in
-    /// increasing `d^2` so that each landmark and each observation is used
-    /// at most once; decided on the predicted state, then applied in order.
+    /// Mutual exclusion ([`decide_by_distance`]): every observation decided
+    /// against the predicted state, each landmark given to at most one; the
+    /// matches are then applied in order, and the new landmarks added.
     fn observe_exclusive(
         &mut self,
         observations: &[Observation],
-        gate: f64,
-        new_landmark: f64,
+        gates: &Gates,
+        exclusion: Exclusion,
     ) -> Vec<Option<u64>> {
-        let mut candidates = Vec::new();
-        let mut best = vec![None::<f64>; observations.len()];
-        for (i, o) in observations.iter().enumerate() {
-            for slot in 0..self.ids.len() {
-                if let Some(innovation) = self.innovation(&o.z, slot) {
-                    let d2 = innovation.distance_squared;
-                    best[i] = Some(best[i].map_or(d2, |b: f64| b.min(d2)));
-                    if d2 <= gate {
-                        candidates.push((d2, i, slot));
-                    }
-                }
-            }
-        }
-        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut taken = vec![false; self.ids.len()];
-        let mut matched_slot = vec![None; observations.len()];
-        for (_, i, slot) in candidates {
-            if matched_slot[i].is_none() && !taken[slot] {
-                matched_slot[i] = Some(slot);
-                taken[slot] = true;
-            }
-        }
-        let mut result: Vec<Option<u64>> = observations
+        let distances: Vec<Vec<(u64, f64)>> = observations
             .iter()
-            .zip(&matched_slot)
-            .map(|(o, slot)| {
-                let slot = (*slot)?;
-                let innovation = self.innovation(&o.z, slot)?;
-                self.update(&innovation);
-                Some(self.ids[slot])
+            .map(|o| {
+                (0..self.ids.len())
+                    .filter_map(|slot| {
+                        let innovation = self.innovation(&o.z, slot)?;
+                        Some((self.ids[slot], innovation.distance_squared))
+                    })
+                    .collect()
             })
             .collect();
-        for (i, o) in observations.iter().enumerate() {
-            if matched_slot[i].is_none()
-                && Self::decide(best[i], gate, new_landmark) == Verdict::NewLandmark
-            {
-                result[i] = self.augment_new(&o.z);
+        let choices = decide_by_distance(&distances, gates, exclusion);
+        let mut result: Vec<Option<u64>> = observations
+            .iter()
+            .zip(&choices)
+            .map(|(o, choice)| {
+                let Choice::Existing(id) = *choice else {
+                    return None;
+                };
+                let slot = *self.slot_of.get(&id)?;
+                let innovation = self.innovation(&o.z, slot)?;
+                self.update(&innovation);
+                Some(id)
+            })
+            .collect();
+        for ((o, choice), chosen) in observations.iter().zip(&choices).zip(&mut result) {
+            if *choice == Choice::New(None) {
+                *chosen = self.augment_new(&o.z);
             }
         }
         result

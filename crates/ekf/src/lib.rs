@@ -26,5 +26,5 @@
 mod config;
 mod filter;
 
-pub use config::{Association, ConfigError, EkfConfig, chi2_2dof_quantile};
+pub use config::{ConfigError, EkfConfig};
 pub use filter::EkfSlam;

@@ -3,8 +3,9 @@
 mod common;
 
 use common::{World, position_rmse};
+use diptych_core::{Association, Exclusion, Gates};
 use diptych_core::{Observation, OnlineEstimator, Step, Stream};
-use diptych_ekf::{Association, EkfConfig, EkfSlam};
+use diptych_ekf::{EkfConfig, EkfSlam};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::Control;
 use nalgebra::{SymmetricEigen, Vector2};
@@ -31,16 +32,17 @@ fn observed_landmarks(stream: &Stream) -> BTreeSet<u64> {
         .collect()
 }
 
-fn ml(mutual_exclusion: bool) -> EkfConfig {
-    let mut config = EkfConfig::maximum_likelihood();
-    if let Association::MaximumLikelihood {
-        mutual_exclusion: m,
-        ..
-    } = &mut config.association
-    {
-        *m = mutual_exclusion;
-    }
-    config
+/// Maximum likelihood with the new-landmark gate at the `1 - 1e-4`
+/// quantile of `chi^2(2)` (18.4) instead of the default 0.999 (13.8): over
+/// the 408 sightings of these worlds the default gate starts about one
+/// duplicate landmark per run, and these tests check the association
+/// logic, not the choice of gate.
+fn ml(exclusion: Exclusion) -> EkfConfig {
+    let gates = Gates::chi_square(0.99, 1.0 - 1e-4, 2.0).expect("valid probabilities");
+    EkfConfig::with(Association {
+        gates,
+        ..Association::maximum_likelihood().with_exclusion(exclusion)
+    })
 }
 
 /// 95% band of the average NEES of a 3-dof pose over 10 runs:
@@ -83,9 +85,14 @@ fn known_association_loop_is_accurate_and_consistent() {
 #[test]
 fn maximum_likelihood_recovers_well_separated_landmarks() {
     let world = World::loop_world();
-    for (seed, exclusive) in [(3, true), (4, false)] {
+    let cases = [
+        (3, Exclusion::Greedy),
+        (4, Exclusion::Off),
+        (3, Exclusion::Optimal),
+    ];
+    for (seed, exclusion) in cases {
         let stream = world.simulate(seed);
-        let ekf = run(ml(exclusive), &stream);
+        let ekf = run(ml(exclusion), &stream);
         assert_eq!(
             ekf.landmark_count(),
             observed_landmarks(&stream).len(),
@@ -119,6 +126,10 @@ fn maximum_likelihood_recovers_well_separated_landmarks() {
             "seed {seed}: {rejected} of {total} rejected"
         );
         let rmse = position_rmse(&ekf.estimate().trajectory, &stream);
+        eprintln!(
+            "ml seed {seed} {exclusion}: {} landmarks, {rejected} of {total} rejected, RMSE {rmse:.4} m",
+            ekf.landmark_count()
+        );
         assert!(rmse < 0.5, "seed {seed}: position RMSE {rmse} m");
     }
 }
@@ -138,7 +149,7 @@ fn assert_symmetric_psd(ekf: &EkfSlam, step: usize) {
 #[test]
 fn covariance_stays_symmetric_positive_semidefinite() {
     let stream = World::loop_world().simulate(5);
-    let mut ekf = EkfSlam::new(ml(true)).expect("valid config");
+    let mut ekf = EkfSlam::new(ml(Exclusion::Greedy)).expect("valid config");
     ekf.reset(&stream);
     for (k, step) in stream.steps.iter().enumerate() {
         ekf.step(step).expect("step");
@@ -179,7 +190,7 @@ fn an_observation_100_sigma_away_is_gated() {
     let rmse = position_rmse(&known.estimate().trajectory, &stream);
     assert!(rmse < 0.5, "position RMSE {rmse}");
 
-    let unknown = run(ml(true), &stream);
+    let unknown = run(ml(Exclusion::Greedy), &stream);
     let estimate = unknown.estimate();
     assert!(
         estimate
@@ -210,7 +221,12 @@ fn an_observation_100_sigma_away_is_gated() {
         outlier_id.is_none_or(|id| !matched_ids.contains(&id)),
         "outlier merged into a seen landmark"
     );
-    assert!(position_rmse(&estimate.trajectory, &stream) < 0.5);
+    let rmse = position_rmse(&estimate.trajectory, &stream);
+    eprintln!(
+        "outlier: {} landmarks of {true_count}, outlier id {outlier_id:?}, RMSE {rmse:.4} m",
+        unknown.landmark_count()
+    );
+    assert!(rmse < 0.5);
 }
 
 /// Expected baseline behaviour, not a defect: with strong odometry noise
@@ -230,8 +246,12 @@ fn high_odometry_noise_with_ambiguous_association_diverges() {
             &run(EkfConfig::known(), &stream).estimate().trajectory,
             &stream,
         );
-        let unknown = position_rmse(&run(ml(true), &stream).estimate().trajectory, &stream);
+        let unknown = position_rmse(
+            &run(ml(Exclusion::Greedy), &stream).estimate().trajectory,
+            &stream,
+        );
         known_errors.push(known);
+        eprintln!("ambiguous seed {seed}: known RMSE {known:.3} m, ml RMSE {unknown:.3} m");
         if unknown > 2.0 && unknown > 3.0 * known {
             diverged += 1;
         }
@@ -279,7 +299,8 @@ fn bad_input_gives_typed_errors() {
     ekf.reset(&stream);
     ekf.step(&stream.steps[0]).expect("a fresh reset recovers");
     let negative = EkfConfig {
-        association: Association::Known { gate: Some(-1.0) },
+        known_gate: Some(-1.0),
+        ..EkfConfig::known()
     };
     assert!(EkfSlam::new(negative).is_err());
 }

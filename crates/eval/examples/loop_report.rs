@@ -8,10 +8,9 @@
 //! given (Victoria Park has no landmark ids); `estimators` is a comma-separated
 //! list (default: every estimator).
 
+use diptych_core::{Association, Rule};
 use diptych_datasets::simulator::{LandmarkField, Route, SimConfig, SimWorld};
-use diptych_eval::{
-    AssociationMode, CompareConfig, EstimatorKind, Progress, ProgressEvent, StreamSource, compare,
-};
+use diptych_eval::{CompareConfig, EstimatorKind, Progress, ProgressEvent, StreamSource, compare};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -44,9 +43,12 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let association = match args.next().map(|a| a.parse::<AssociationMode>()) {
-        None => AssociationMode::Known,
-        Some(Ok(a)) => a,
+    let association = match args.next().map(|a| a.parse::<Rule>()) {
+        None => Association::known(),
+        Some(Ok(rule)) => Association {
+            rule,
+            ..Association::default()
+        },
         Some(Err(e)) => {
             eprintln!("error: {e}");
             return ExitCode::FAILURE;

@@ -1,7 +1,7 @@
 //! Data-association accuracy where the true correspondences are known.
 
 use crate::MetricError;
-use crate::hungarian::hungarian;
+use diptych_core::association::hungarian;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};

@@ -8,11 +8,11 @@
 //! build it in [`online_estimator`].
 
 use crate::EvalError;
-use diptych_core::{OnlineEstimator, ParticleState, Stream};
+use diptych_core::{Association, OnlineEstimator, ParticleState, Stream};
 use diptych_ekf::{EkfConfig, EkfSlam};
-use diptych_fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
+use diptych_fastslam::{FastSlam, FastSlamConfig, FastSlamVersion};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_smoother::isam2::{Association, Isam2Estimator, Isam2EstimatorConfig};
+use diptych_smoother::isam2::{Isam2Estimator, Isam2EstimatorConfig};
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -31,8 +31,8 @@ pub enum EstimatorKind {
     Batch,
     /// iSAM2 ([`Isam2Estimator`]): the incremental smoother, with its pose
     /// marginal from the Bayes tree. Under maximum-likelihood association
-    /// it matches nearest neighbours with the gates of [`ISAM2_GATES`];
-    /// each match needs the joint marginal of the pose and every landmark
+    /// it matches nearest neighbours with the setting's gates
+    /// ([`diptych_core::Gates`]); each match needs the joint marginal of the pose and every landmark
     /// in range, so on a large map (Victoria Park, release build) it is far
     /// slower than FastSLAM: about 1450 of 7249 steps in two minutes.
     Isam2,
@@ -100,35 +100,6 @@ impl FromStr for EstimatorKind {
                     known.join(", ")
                 ))
             })
-    }
-}
-
-/// How observations are attributed to landmarks.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AssociationMode {
-    /// The dataset's landmark ids. Observations without one (clutter) are
-    /// dropped from the stream before any estimator sees it.
-    #[default]
-    Known,
-    /// Each estimator's maximum-likelihood association; ids are ignored
-    /// (except by the batch smoother, see [`EstimatorKind::Batch`]).
-    #[serde(rename = "ml")]
-    MaximumLikelihood,
-}
-
-impl FromStr for AssociationMode {
-    type Err = EvalError;
-
-    /// `known` or `ml`.
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "known" => Ok(Self::Known),
-            "ml" => Ok(Self::MaximumLikelihood),
-            _ => Err(EvalError::Config(format!(
-                "unknown association `{s}`; use known or ml"
-            ))),
-        }
     }
 }
 
@@ -216,12 +187,6 @@ impl TrackedEstimator for FastSlam {
     }
 }
 
-/// Squared Mahalanobis gates of iSAM2's nearest-neighbour association
-/// under [`AssociationMode::MaximumLikelihood`]: matched below the chi-square
-/// 99% quantile with 2 degrees of freedom (9.21), a new landmark beyond the
-/// 99.9% quantile (13.8), discarded as ambiguous in between.
-pub const ISAM2_GATES: (f64, f64) = (9.21, 13.8);
-
 impl TrackedEstimator for Isam2Estimator {
     /// The newest pose `theta (+) delta` and its marginal covariance at
     /// that estimate (from the Bayes tree), without computing the whole
@@ -252,8 +217,9 @@ impl TrackedEstimator for Isam2Estimator {
 pub struct EstimatorSettings {
     /// Number of particles of a particle filter.
     pub particles: usize,
-    /// Association mode.
-    pub association: AssociationMode,
+    /// Data association, the same for every estimator (an estimator that
+    /// does not support it fails to set up).
+    pub association: Association,
     /// Seed of the estimator's own randomness.
     pub seed: u64,
 }
@@ -273,10 +239,7 @@ pub fn online_estimator(
         let config = FastSlamConfig {
             version,
             particles: settings.particles,
-            association: match settings.association {
-                AssociationMode::Known => AssociationRule::Known,
-                AssociationMode::MaximumLikelihood => AssociationRule::MaximumLikelihood,
-            },
+            association: settings.association,
             seed: settings.seed,
             ..FastSlamConfig::default()
         };
@@ -284,29 +247,17 @@ pub fn online_estimator(
     };
     let mut estimator: Box<dyn TrackedEstimator> = match kind {
         EstimatorKind::Batch => return Ok(None),
-        EstimatorKind::Isam2 => {
-            let association = match settings.association {
-                AssociationMode::Known => Association::Known,
-                AssociationMode::MaximumLikelihood => Association::NearestNeighbour {
-                    gate: ISAM2_GATES.0,
-                    new_landmark_gate: ISAM2_GATES.1,
-                },
-            };
-            Box::new(Isam2Estimator::new(Isam2EstimatorConfig {
-                association,
-                landmark_covariances: false,
-                ..Isam2EstimatorConfig::default()
-            }))
-        }
+        EstimatorKind::Isam2 => Box::new(Isam2Estimator::new(Isam2EstimatorConfig {
+            association: settings.association,
+            landmark_covariances: false,
+            ..Isam2EstimatorConfig::default()
+        })),
         EstimatorKind::FastSlam1 => Box::new(fastslam(FastSlamVersion::V1)?),
         EstimatorKind::FastSlam2 => Box::new(fastslam(FastSlamVersion::V2)?),
-        EstimatorKind::Ekf => {
-            let config = match settings.association {
-                AssociationMode::Known => EkfConfig::known(),
-                AssociationMode::MaximumLikelihood => EkfConfig::maximum_likelihood(),
-            };
-            Box::new(EkfSlam::new(config).map_err(|e| setup(e.to_string()))?)
-        }
+        EstimatorKind::Ekf => Box::new(
+            EkfSlam::new(EkfConfig::with(settings.association))
+                .map_err(|e| setup(e.to_string()))?,
+        ),
     };
     estimator.reset(stream);
     Ok(Some(estimator))

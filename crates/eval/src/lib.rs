@@ -13,7 +13,7 @@
 //!
 //! Metrics: absolute trajectory error after Horn/Umeyama alignment
 //! ([`ate`]), relative pose error ([`rpe`]), landmark map error after a gated
-//! Hungarian assignment ([`map`], [`mod@hungarian`]), NEES with chi-square bounds
+//! Hungarian assignment ([`map`], [`diptych_core::association::hungarian()`]), NEES with chi-square bounds
 //! ([`mod@nees`], [`chi2`]), data-association accuracy ([`association`]), and time
 //! and memory ([`resources`]).
 //!
@@ -31,10 +31,8 @@ pub mod align;
 pub mod association;
 pub mod ate;
 pub mod bitmap;
-pub mod chi2;
 mod error;
 pub mod estimators;
-pub mod hungarian;
 pub mod loop_closure;
 pub mod map;
 pub mod nees;
@@ -52,10 +50,10 @@ pub use ate::{
     Ate, FixPairs, ate_positions, ate_se2, ate_se3, interpolate_se2, pair_fixes_by_interpolation,
     pair_with_truth,
 };
-pub use chi2::{chi2_cdf, chi2_quantile, normal_quantile};
+pub use diptych_core::association::{Assignment, hungarian};
+pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};
 pub use error::EvalError;
-pub use estimators::{AssociationMode, EstimatorKind, Snapshot, TrackedEstimator};
-pub use hungarian::{Assignment, hungarian};
+pub use estimators::{EstimatorKind, Snapshot, TrackedEstimator};
 pub use loop_closure::{LoopClosure, find_loop_closure};
 pub use map::{LandmarkMatch, MapError, map_error};
 pub use nees::{
@@ -103,4 +101,13 @@ pub enum MetricError {
     /// A parameter is outside its domain.
     #[error("invalid argument: {0}")]
     InvalidArgument(&'static str),
+    /// A probability or degrees of freedom outside a distribution's domain.
+    #[error(transparent)]
+    Quantile(#[from] diptych_models::QuantileError),
+}
+
+impl From<diptych_core::association::NonFiniteCost> for MetricError {
+    fn from(_: diptych_core::association::NonFiniteCost) -> Self {
+        Self::NonFinite("assignment cost")
+    }
 }

@@ -3,7 +3,7 @@
 
 use crate::MetricError;
 use crate::align::Similarity;
-use crate::hungarian::hungarian;
+use diptych_core::association::hungarian;
 use nalgebra::{DMatrix, SVector};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -2,8 +2,8 @@
 //! (Bar-Shalom, Li and Kirubarajan 2001, section 5.4).
 
 use crate::MetricError;
-use crate::chi2::chi2_quantile;
 use diptych_geometry::{LieGroup, Se2, Se3};
+use diptych_models::chi2_quantile;
 use nalgebra::{DMatrix, Matrix3, Matrix6, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 

@@ -2,7 +2,7 @@
 //! Carlo runs in parallel, metrics per estimator and run.
 //!
 //! Run `r` gets its stream from [`StreamSource::stream_for_run`] (seed
-//! `seed + r`); under [`AssociationMode::Known`] observations without a
+//! `seed + r`); under known association ([`diptych_core::Rule::Known`]) observations without a
 //! landmark id are then dropped. Every online estimator of the run consumes
 //! that same stream step by step (their own randomness is seeded with
 //! `seed + r` too), recording after each step the [`Snapshot`] of its
@@ -38,7 +38,7 @@
 //! each pose is averaged over the runs that have one ([`NeesOverTime`]).
 
 use crate::estimators::{
-    AssociationMode, EstimatorKind, EstimatorSettings, Snapshot, TrackedEstimator, online_estimator,
+    EstimatorKind, EstimatorSettings, Snapshot, TrackedEstimator, online_estimator,
 };
 use crate::loop_closure::{LoopClosure, find_loop_closure};
 use crate::nees::sample_covariance_is_degenerate;
@@ -55,7 +55,9 @@ use crate::{
     time_stats,
 };
 use diptych_core::stream_graph::stream_to_pose_graph;
-use diptych_core::{GroundTruth, PoseGraph, Stream, Value, VarId, initialise_by_chaining};
+use diptych_core::{
+    Association, GroundTruth, PoseGraph, Rule, Stream, Value, VarId, initialise_by_chaining,
+};
 use diptych_geometry::Se2;
 use diptych_smoother::{Problem, SolverOptions, Values, optimize};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -80,7 +82,7 @@ pub struct CompareConfig {
     /// Multiplier of the motion noise actually applied (see [`crate::source`]).
     pub noise_scale: f64,
     /// Data association of the online estimators.
-    pub association: AssociationMode,
+    pub association: Association,
     /// Pose pairs of the RPE.
     pub rpe_delta: RpeDelta,
     /// Gate of the landmark assignment of the map error, m.
@@ -115,7 +117,7 @@ impl Default for CompareConfig {
             runs: 20,
             seed: 1,
             noise_scale: 1.0,
-            association: AssociationMode::Known,
+            association: Association::known(),
             rpe_delta: RpeDelta::Frames(10),
             map_gate: 3.0,
             loop_min_gap: 100,
@@ -278,7 +280,7 @@ fn prepare_stream(
 ) -> Result<Stream, EvalError> {
     let mut stream = source.stream_for_run(config.seed, run, config.noise_scale)?;
     stream.validate()?;
-    if config.association == AssociationMode::Known {
+    if config.association.rule == Rule::Known {
         if has_observations(&stream) && !has_ids(&stream) {
             return Err(EvalError::Config(format!(
                 "`{}` has no landmark ids: use maximum-likelihood association",
@@ -488,12 +490,12 @@ fn relabelled_by_isam2(stream: &Stream, online: &[Produced]) -> Option<Stream> {
 fn run_batch(
     stream: &Stream,
     online: &[Produced],
-    association: AssociationMode,
+    association: Association,
     time_limit: Option<Duration>,
 ) -> Result<(OnlineOutcome, SolveSummary), EvalError> {
-    let relabelled = match association {
-        AssociationMode::Known => None,
-        AssociationMode::MaximumLikelihood => relabelled_by_isam2(stream, online),
+    let relabelled = match association.rule {
+        Rule::Known => None,
+        Rule::MaximumLikelihood | Rule::MonteCarlo => relabelled_by_isam2(stream, online),
     };
     let graph = stream_to_pose_graph(relabelled.as_ref().unwrap_or(stream))?;
     let mut problem = Problem::from_graph(&graph).map_err(smoother_error)?;
@@ -503,7 +505,7 @@ fn run_batch(
         .iter()
         .filter(|p| p.outcome.status == RunStatus::Completed)
     {
-        let shared_ids = association == AssociationMode::Known
+        let shared_ids = association.rule == Rule::Known
             || (relabelled.is_some() && p.kind == EstimatorKind::Isam2);
         let Some(values) = warm_start(&graph, &p.outcome, shared_ids) else {
             continue;
@@ -721,8 +723,8 @@ fn notes(stream: &Stream, config: &CompareConfig) -> Vec<String> {
     if truth.is_none_or(|t| t.landmarks.is_empty()) {
         notes.push("no true landmarks: no map error".into());
     }
-    let batch_takes_isam2_ids = config.association == AssociationMode::MaximumLikelihood
-        && config.estimators.contains(&EstimatorKind::Isam2);
+    let batch_takes_isam2_ids =
+        config.association.rule != Rule::Known && config.estimators.contains(&EstimatorKind::Isam2);
     if config.estimators.contains(&EstimatorKind::Batch) {
         if batch_takes_isam2_ids {
             notes.push(
@@ -735,7 +737,7 @@ fn notes(stream: &Stream, config: &CompareConfig) -> Vec<String> {
             );
         }
     }
-    if config.association == AssociationMode::MaximumLikelihood {
+    if config.association.rule != Rule::Known {
         notes.push("graph cost is scored under known association only".into());
     }
     notes
@@ -860,7 +862,7 @@ fn run_one(
             peak_memory_bytes,
         });
     }
-    let mut cost_problem = if config.association == AssociationMode::Known {
+    let mut cost_problem = if config.association.rule == Rule::Known {
         let graph = stream_to_pose_graph(stream)?;
         Some(Problem::from_graph(&graph).map_err(smoother_error)?)
     } else {

@@ -2,9 +2,9 @@
 //! known association and the simulator's nominal (moderate) noise.
 
 use diptych_core::stream_graph::stream_to_pose_graph;
+use diptych_core::{Association, Rule};
 use diptych_datasets::simulator::{LandmarkField, Route, SimConfig, SimWorld, simulate};
 use diptych_datasets::tum::read_trajectory_file;
-use diptych_eval::estimators::AssociationMode;
 use diptych_eval::loop_closure::LoopClosureEvidence;
 use diptych_eval::{
     AlignmentMode, BatchStart, CompareConfig, ComparisonResult, EstimatorKind, EvalError, Progress,
@@ -376,10 +376,7 @@ fn bad_configurations_are_typed_errors() {
         "FastSLAM2".parse::<EstimatorKind>().ok(),
         Some(EstimatorKind::FastSlam2)
     );
-    assert_eq!(
-        "ml".parse::<AssociationMode>().ok(),
-        Some(AssociationMode::MaximumLikelihood)
-    );
+    assert_eq!("ml".parse::<Rule>().ok(), Some(Rule::MaximumLikelihood));
 
     // A recorded stream without ids cannot run with known association, and
     // its noise cannot be scaled down.
@@ -398,7 +395,7 @@ fn bad_configurations_are_typed_errors() {
     ));
     let scaled_down = CompareConfig {
         noise_scale: 0.5,
-        association: AssociationMode::MaximumLikelihood,
+        association: Association::maximum_likelihood(),
         ..base
     };
     assert!(matches!(
@@ -431,7 +428,7 @@ fn recorded_controls_are_perturbed_reproducibly_when_noise_is_scaled_up() {
 fn maximum_likelihood_association_is_scored_against_the_truth() {
     let source = StreamSource::Simulated(small_loop());
     let config = CompareConfig {
-        association: AssociationMode::MaximumLikelihood,
+        association: Association::maximum_likelihood(),
         runs: 1,
         ..config(vec![
             EstimatorKind::Isam2,
@@ -457,7 +454,7 @@ fn maximum_likelihood_association_is_scored_against_the_truth() {
 fn under_maximum_likelihood_the_batch_smoother_solves_isam2_s_associations() {
     let source = StreamSource::Simulated(small_loop());
     let config = CompareConfig {
-        association: AssociationMode::MaximumLikelihood,
+        association: Association::maximum_likelihood(),
         runs: 1,
         ..config(vec![EstimatorKind::Isam2, EstimatorKind::Batch])
     };

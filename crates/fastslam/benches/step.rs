@@ -3,10 +3,8 @@
 //! unknown association: the cost should grow like log K.
 
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
-use diptych_core::{Observation, Sensor, SensorKind, Step};
-use diptych_fastslam::{
-    AssociationRule, FastSlam, FastSlamConfig, Landmark, LandmarkMap, SensorModel,
-};
+use diptych_core::{Association, Observation, Rule, Sensor, SensorKind, Step};
+use diptych_fastslam::{FastSlam, FastSlamConfig, Landmark, LandmarkMap, SensorModel};
 use diptych_geometry::Se2;
 use diptych_models::{
     AnyMotionModel, Control, Gaussian, MeasurementModel, RangeBearing2, VelocityModel,
@@ -65,14 +63,14 @@ fn bench_step(c: &mut Criterion) {
         let pose = diptych_models::MotionModel::predict(&motion, &start, &control);
         let mut seen: Vec<u64> = map.within(&pose.translation, 8.0);
         seen.truncate(5);
-        for association in [AssociationRule::Known, AssociationRule::MaximumLikelihood] {
+        for association in [Association::known(), Association::maximum_likelihood()] {
             let observations = seen
                 .iter()
                 .filter_map(|&id| {
                     let landmark = map.get(id)?;
                     Some(Observation {
                         z: measurement.predict(&pose, &landmark.mean),
-                        landmark: (association == AssociationRule::Known).then_some(id),
+                        landmark: (association.rule == Rule::Known).then_some(id),
                     })
                 })
                 .collect();
@@ -90,7 +88,7 @@ fn bench_step(c: &mut Criterion) {
             let mut filter = FastSlam::with_models(config, motion, measurement, sensor, start)
                 .expect("valid filter");
             filter.set_shared_map(&map);
-            let label = format!("{association:?}");
+            let label = format!("{:?}", association.rule);
             group.bench_with_input(BenchmarkId::new(label, count), &step, |b, step| {
                 b.iter_batched(
                     || filter.clone(),

@@ -1,6 +1,7 @@
 //! Configuration of the filter, and its errors.
 
 use crate::resample::ResamplingScheme;
+use diptych_core::Association;
 use diptych_models::{NoiseError, motion::MotionError};
 use serde::{Deserialize, Serialize};
 
@@ -14,30 +15,6 @@ pub enum FastSlamVersion {
     /// from a proposal that includes the step's observations.
     #[default]
     V2,
-}
-
-/// How each particle attributes observations to landmarks.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum AssociationRule {
-    /// The dataset's landmark ids (every observation must carry one).
-    Known,
-    /// The most likely landmark, or a new one when its likelihood is below
-    /// `p0` (Montemerlo and Thrun 2003, eq. 14).
-    #[default]
-    MaximumLikelihood,
-    /// A landmark (or a new one) drawn with probability proportional to its
-    /// likelihood (`p0` for a new landmark).
-    MonteCarlo,
-}
-
-/// How mutual exclusion is solved when it is on.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum ExclusionSolver {
-    /// Pairs taken in decreasing likelihood (as in the paper).
-    #[default]
-    Greedy,
-    /// The assignment of maximum total likelihood (Hungarian method).
-    Optimal,
 }
 
 /// The existence estimate of a landmark (negative evidence, Montemerlo and
@@ -89,13 +66,17 @@ pub struct FastSlamConfig {
     pub version: FastSlamVersion,
     /// Number of particles (>= 1).
     pub particles: usize,
-    /// Data association rule.
-    pub association: AssociationRule,
-    /// Attribute at most one observation of a step to each landmark
-    /// (ignored for known association).
-    pub mutual_exclusion: bool,
-    /// Solver used under mutual exclusion.
-    pub exclusion_solver: ExclusionSolver,
+    /// Data association, per particle: known ids (every observation must
+    /// carry one), maximum likelihood (the most likely landmark, or a new
+    /// one when its likelihood is below `p0`, Montemerlo and Thrun 2003,
+    /// eq. 14) or Monte Carlo (drawn in proportion to the likelihoods, `p0`
+    /// for a new landmark); mutual exclusion greedy (as in the paper) or
+    /// optimal (Monte Carlo draws under exclusion sequentially either way).
+    /// FastSLAM decides by the likelihood threshold `p0`
+    /// ([`FastSlamConfig::new_landmark_log_likelihood`]), which is also the
+    /// importance factor of a new landmark, not by the setting's
+    /// Mahalanobis gates.
+    pub association: Association,
     /// Maintain log-odds existence and remove unlikely landmarks.
     pub negative_evidence: bool,
     /// Log-odds parameters of negative evidence.
@@ -124,9 +105,7 @@ impl Default for FastSlamConfig {
         Self {
             version: FastSlamVersion::V2,
             particles: 100,
-            association: AssociationRule::MaximumLikelihood,
-            mutual_exclusion: false,
-            exclusion_solver: ExclusionSolver::Greedy,
+            association: Association::maximum_likelihood(),
             negative_evidence: false,
             log_odds: LogOddsConfig::default(),
             resampling: ResamplingScheme::Systematic,

@@ -1,13 +1,14 @@
 //! The particle filter: parallel particle updates, adaptive resampling and
 //! the estimate.
 
-use crate::config::{AssociationRule, FastSlamConfig, FastSlamError, FastSlamVersion};
+use crate::config::{FastSlamConfig, FastSlamError, FastSlamVersion};
 use crate::map::LandmarkMap;
 use crate::models::{SensorModel, StreamMotionModel, motion_model, sensor_model};
 use crate::particle::{Particle, StepContext};
 use crate::path::{Path, distinct_ancestors};
 use crate::resample::{effective_sample_size, normalize_log_weights, resample};
 use crate::view::Sector;
+use diptych_core::Rule;
 use diptych_core::{
     Estimate, EstimatorError, OnlineEstimator, ParticleState, Sensor, Step, Stream,
 };
@@ -354,7 +355,7 @@ where
         {
             return Err(error(format!("observation {:?} is not finite", o.z)));
         }
-        let known = self.config.association == AssociationRule::Known;
+        let known = self.config.association.rule == Rule::Known;
         if known && step.observations.iter().any(|o| o.landmark.is_none()) {
             return Err(error(
                 "known association needs a landmark id on every observation".into(),

@@ -15,7 +15,7 @@
 //! - The pose estimate ([`FastSlam::mean_pose_and_covariance`]) is the
 //!   weighted mean and covariance of the particles before each step's
 //!   resampling.
-//! - Data association per particle ([`association`]): known, maximum
+//! - Data association per particle ([`diptych_core::association`]): known, maximum
 //!   likelihood with the new-landmark threshold `p0`, Monte Carlo, with
 //!   optional mutual exclusion (greedy or Hungarian). Negative evidence keeps
 //!   a log-odds existence per landmark, lowered for the landmarks inside the
@@ -29,7 +29,6 @@
 //! observations are in the order of the stream's sensor kind
 //! (`[range, bearing]` or body-frame `[x, y]`).
 
-pub mod association;
 pub mod config;
 pub mod filter;
 pub mod map;
@@ -40,9 +39,7 @@ pub mod resample;
 pub mod summary;
 pub mod view;
 
-pub use config::{
-    AssociationRule, ExclusionSolver, FastSlamConfig, FastSlamError, FastSlamVersion, LogOddsConfig,
-};
+pub use config::{FastSlamConfig, FastSlamError, FastSlamVersion, LogOddsConfig};
 pub use filter::{FastSlam, WeightCollapse};
 pub use map::{Landmark, LandmarkMap};
 pub use models::{SensorModel, StreamMotionModel};

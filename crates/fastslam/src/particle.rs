@@ -8,12 +8,12 @@
 //! current mean `x_pred * Exp(mu)`, with the measurement Jacobian with
 //! respect to `xi` being `H_right * Jr(mu)`.
 
-use crate::association::{self, Candidate, Choice};
-use crate::config::{AssociationRule, ExclusionSolver, FastSlamConfig, FastSlamVersion};
+use crate::config::{FastSlamConfig, FastSlamVersion};
 use crate::map::{Landmark, LandmarkMap};
 use crate::models::StreamMotionModel;
 use crate::path::Path;
 use crate::view::Sector;
+use diptych_core::association::{self, Candidate, Choice, Exclusion, Rule};
 use diptych_core::{Observation, Step};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{MeasurementModel, compound};
@@ -221,7 +221,7 @@ impl Particle {
         R: Rng + ?Sized,
     {
         let config = ctx.config;
-        if config.association == AssociationRule::Known {
+        if config.association.rule == Rule::Known {
             let choices = observations
                 .iter()
                 .map(|o| match o.landmark {
@@ -242,22 +242,19 @@ impl Particle {
         }
         let candidates = &*candidates;
         let log_p0 = config.new_landmark_log_likelihood;
-        let exclusive = config.mutual_exclusion && observations.len() > 1;
-        let (mut choices, log_draw) = match (config.association, exclusive, config.exclusion_solver)
-        {
-            (AssociationRule::MonteCarlo, false, _) => {
-                association::monte_carlo(candidates, log_p0, rng)
-            }
-            (AssociationRule::MonteCarlo, true, _) => {
+        let exclusion = if observations.len() > 1 {
+            config.association.exclusion
+        } else {
+            Exclusion::Off
+        };
+        let (mut choices, log_draw) = match (config.association.rule, exclusion) {
+            (Rule::MonteCarlo, Exclusion::Off) => association::monte_carlo(candidates, log_p0, rng),
+            (Rule::MonteCarlo, Exclusion::Greedy | Exclusion::Optimal) => {
                 association::monte_carlo_exclusive(candidates, log_p0, rng)
             }
-            (_, false, _) => (association::maximum_likelihood(candidates, log_p0), 0.0),
-            (_, true, ExclusionSolver::Greedy) => {
-                (association::greedy_exclusive(candidates, log_p0), 0.0)
-            }
-            (_, true, ExclusionSolver::Optimal) => {
-                (association::optimal_exclusive(candidates, log_p0), 0.0)
-            }
+            (_, Exclusion::Off) => (association::maximum_likelihood(candidates, log_p0), 0.0),
+            (_, Exclusion::Greedy) => (association::greedy_exclusive(candidates, log_p0), 0.0),
+            (_, Exclusion::Optimal) => (association::optimal_exclusive(candidates, log_p0), 0.0),
         };
         // An observation the inverse model refuses had no candidates, so it
         // was drawn as a new landmark with probability one.

@@ -1,8 +1,8 @@
 //! Bad input gives typed errors.
 
-use diptych_core::{OnlineEstimator, StreamMotion};
+use diptych_core::{Association, OnlineEstimator, StreamMotion};
 use diptych_datasets::simulator::{ControlKind, SimConfig, simulate};
-use diptych_fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamError};
+use diptych_fastslam::{FastSlam, FastSlamConfig, FastSlamError};
 
 #[test]
 fn invalid_configs_and_sensors_are_rejected() {
@@ -36,7 +36,7 @@ fn bad_steps_are_errors_not_panics() {
     let stream = simulate(&SimConfig::default()).expect("valid simulation");
     let known = FastSlamConfig {
         particles: 2,
-        association: AssociationRule::Known,
+        association: Association::known(),
         ..FastSlamConfig::default()
     };
     let mut filter = FastSlam::from_stream(known, &stream).expect("valid");
@@ -72,7 +72,7 @@ fn a_step_that_zeroes_every_weight_is_reported() {
     // minus infinity for every particle.
     let config = FastSlamConfig {
         particles: 4,
-        association: AssociationRule::MaximumLikelihood,
+        association: Association::maximum_likelihood(),
         new_landmark_log_likelihood: -1e308,
         ..FastSlamConfig::default()
     };

@@ -1,10 +1,8 @@
 //! Monte Carlo association: the weighted particles' association frequencies
 //! are the exact posterior over associations.
 
-use diptych_core::{Observation, Sensor, SensorKind, Step};
-use diptych_fastslam::{
-    AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, Landmark, LandmarkMap,
-};
+use diptych_core::{Association, Observation, Sensor, SensorKind, Step};
+use diptych_fastslam::{FastSlam, FastSlamConfig, FastSlamVersion, Landmark, LandmarkMap};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{AnyMotionModel, Control, MeasurementModel, motion::OdometryModel};
 use nalgebra::{Matrix2, Matrix3, Vector2};
@@ -61,7 +59,7 @@ fn frequencies(version: FastSlamVersion) -> ([f64; 3], [f64; 3]) {
     let config = FastSlamConfig {
         version,
         particles: PARTICLES,
-        association: AssociationRule::MonteCarlo,
+        association: Association::monte_carlo(),
         new_landmark_log_likelihood: log_p0,
         // No resampling: the weights after the step are the importance weights.
         neff_threshold: 1e-9,

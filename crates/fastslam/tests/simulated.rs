@@ -1,10 +1,10 @@
 //! FastSLAM on simulated worlds with ground truth (the dataset simulator).
 
-use diptych_core::{OnlineEstimator, Stream};
+use diptych_core::{Association, Exclusion, OnlineEstimator, Rule, Stream};
 use diptych_datasets::simulator::{LandmarkField, Route, SimConfig, SimWorld, simulate};
 use diptych_fastslam::{
-    AssociationRule, ExclusionSolver, FastSlam, FastSlamConfig, FastSlamVersion, LogOddsConfig,
-    RunSummary, run, summary::rigid_alignment,
+    FastSlam, FastSlamConfig, FastSlamVersion, LogOddsConfig, RunSummary, run,
+    summary::rigid_alignment,
 };
 use nalgebra::{Matrix2, Vector2};
 
@@ -31,7 +31,7 @@ fn known(version: FastSlamVersion, particles: usize) -> FastSlamConfig {
     FastSlamConfig {
         version,
         particles,
-        association: AssociationRule::Known,
+        association: Association::known(),
         ..FastSlamConfig::default()
     }
 }
@@ -93,8 +93,7 @@ fn unknown_association_resolves_close_landmark_pairs() {
     let stream = close_pairs_world();
     let config = FastSlamConfig {
         particles: 100,
-        mutual_exclusion: true,
-        exclusion_solver: ExclusionSolver::Optimal,
+        association: Association::maximum_likelihood().with_exclusion(Exclusion::Optimal),
         ..FastSlamConfig::default()
     };
     let (_, summary) = run_config(&stream, config);
@@ -151,7 +150,7 @@ fn negative_evidence_removes_clutter_landmarks() {
     let stream = simulate(&sim).expect("valid simulation");
     let base = FastSlamConfig {
         particles: 20,
-        mutual_exclusion: true,
+        association: Association::maximum_likelihood().with_exclusion(Exclusion::Greedy),
         ..FastSlamConfig::default()
     };
     let (without, _) = run_config(&stream, base);
@@ -193,7 +192,7 @@ fn an_observation_100_sigma_away_keeps_weights_finite() {
             o.z.x += 100.0 * sigma_range;
         }
     }
-    for association in [AssociationRule::Known, AssociationRule::MaximumLikelihood] {
+    for association in [Association::known(), Association::maximum_likelihood()] {
         for version in [FastSlamVersion::V1, FastSlamVersion::V2] {
             let config = FastSlamConfig {
                 version,
@@ -213,7 +212,7 @@ fn an_observation_100_sigma_away_keeps_weights_finite() {
             }
             let particles = filter.estimate().particles.expect("particles");
             assert!(particles.iter().all(|p| p.weight.is_finite()));
-            if association == AssociationRule::MaximumLikelihood {
+            if association.rule == Rule::MaximumLikelihood {
                 // The far observations started new landmarks instead of
                 // corrupting the old ones.
                 assert!(filter.best().map().len() > 10);
@@ -233,7 +232,7 @@ fn the_estimate_is_identical_for_one_and_two_threads() {
     stream.steps.truncate(60);
     let config = FastSlamConfig {
         particles: 30,
-        association: AssociationRule::MonteCarlo,
+        association: Association::monte_carlo(),
         negative_evidence: true,
         ..FastSlamConfig::default()
     };

@@ -13,11 +13,13 @@
 //!   measured counter-clockwise from the body x axis and wrapped to (-pi, pi].
 //! - Units: metres, radians, seconds.
 
+pub mod chi2;
 pub mod measurement;
 pub mod motion;
 pub mod noise;
 pub mod world;
 
+pub use chi2::{QuantileError, chi2_cdf, chi2_quantile, normal_quantile};
 pub use measurement::MeasurementModel;
 pub use measurement::{
     AnySensorModel, Point3, Position2, RangeBearing2, RelativePose, RelativePose2, RelativePose3,

@@ -1,8 +1,8 @@
 //! The iSAM2 online estimator on simulated streams with ground truth.
 
-use diptych_core::{OnlineEstimator, SensorKind, Stream};
+use diptych_core::{Association, Exclusion, OnlineEstimator, SensorKind, Stream};
 use diptych_datasets::simulator::{ControlKind, SimConfig, simulate};
-use diptych_smoother::isam2::{Association, GatingCache, Isam2Estimator, Isam2EstimatorConfig};
+use diptych_smoother::isam2::{GatingCache, Isam2Estimator, Isam2EstimatorConfig};
 use diptych_smoother::{L, X};
 use nalgebra::{Matrix2, Vector2};
 
@@ -97,10 +97,7 @@ fn nearest_neighbour_association_builds_a_consistent_map() {
     if let Some(truth) = stream.truth.as_mut() {
         truth.poses.truncate(201);
     }
-    let association = Association::NearestNeighbour {
-        gate: 9.21,
-        new_landmark_gate: 13.8,
-    };
+    let association = Association::maximum_likelihood();
     let estimator = run(
         &stream,
         Isam2EstimatorConfig {
@@ -145,10 +142,7 @@ fn screening_candidates_keeps_the_exact_nearest_neighbour_matches() {
     let mut stream = simulate(&config).expect("simulate");
     // The whole first lap, with clutter and the loop's re-observations.
     stream.steps.truncate(320);
-    let association = Association::NearestNeighbour {
-        gate: 9.21,
-        new_landmark_gate: 13.8,
-    };
+    let association = Association::maximum_likelihood();
     let exact = run(
         &stream,
         Isam2EstimatorConfig {
@@ -284,4 +278,39 @@ fn a_step_before_reset_is_an_error_not_a_panic() {
     let mut estimator = Isam2Estimator::new(Isam2EstimatorConfig::default());
     assert!(estimator.step(&stream.steps[0]).is_err());
     assert_eq!(estimator.estimate().trajectory.len(), 0);
+}
+
+#[test]
+fn mutual_exclusion_gives_each_landmark_to_one_observation_of_a_step() {
+    let config = SimConfig {
+        seed: 11,
+        ..SimConfig::default()
+    };
+    let mut stream = simulate(&config).expect("simulate");
+    stream.steps.truncate(320);
+    for exclusion in [Exclusion::Greedy, Exclusion::Optimal] {
+        let estimator = run(
+            &stream,
+            Isam2EstimatorConfig {
+                association: Association::maximum_likelihood().with_exclusion(exclusion),
+                ..Isam2EstimatorConfig::default()
+            },
+        );
+        let matched = estimator.associations().iter().flatten().flatten().count();
+        assert!(matched > 500, "{exclusion}: only {matched} associated");
+        for (k, step) in estimator.associations().iter().enumerate() {
+            let mut ids: Vec<u64> = step.iter().flatten().copied().collect();
+            let all = ids.len();
+            ids.sort_unstable();
+            ids.dedup();
+            assert_eq!(ids.len(), all, "{exclusion}: a landmark twice at step {k}");
+        }
+    }
+    let mut sampled = Isam2Estimator::new(Isam2EstimatorConfig {
+        association: Association::monte_carlo(),
+        ..Isam2EstimatorConfig::default()
+    });
+    sampled.reset(&stream);
+    let error = sampled.step(&stream.steps[0]).expect_err("no Monte Carlo");
+    assert!(error.message.contains("Monte Carlo"), "{error}");
 }

@@ -1,11 +1,10 @@
 //! `diptych compare`: every chosen estimator on the same step stream.
 
 use crate::CliError;
-use crate::args::{CompareArgs, DatasetArgs, DemoArgs};
+use crate::args::{AssociationArgs, CompareArgs, DatasetArgs, DemoArgs};
 use crate::load::{load, source_options};
-use diptych_eval::{
-    AssociationMode, CompareConfig, EstimatorKind, Progress, StreamSource, compare,
-};
+use diptych_core::Exclusion;
+use diptych_eval::{CompareConfig, EstimatorKind, Progress, StreamSource, compare};
 use indicatif::MultiProgress;
 
 /// The source: a simulated world by name (re-simulated per run), anything
@@ -52,13 +51,10 @@ fn config(args: &CompareArgs, source: &StreamSource) -> Result<CompareConfig, Cl
             .collect::<Result<_, _>>()
             .map_err(|e| CliError::msg(e.to_string()))?;
     }
-    config.association = match &args.association {
-        Some(name) => name
-            .parse::<AssociationMode>()
-            .map_err(|e| CliError::msg(e.to_string()))?,
-        None if has_known_ids(source) => AssociationMode::Known,
-        None => AssociationMode::MaximumLikelihood,
-    };
+    config.association = args
+        .association
+        .setting(has_known_ids(source))
+        .map_err(|e| CliError::msg(e.to_string()))?;
     Ok(config)
 }
 
@@ -104,7 +100,12 @@ pub fn demo(args: &DemoArgs) -> Result<(), CliError> {
         runs: args.runs,
         seed: args.seed,
         noise_scale: 1.0,
-        association: None,
+        association: AssociationArgs {
+            association: None,
+            exclusion: Exclusion::Off,
+            match_gate: None,
+            new_landmark_gate: None,
+        },
         time_limit: None,
         sequential: false,
         report: Some(args.report.clone()),

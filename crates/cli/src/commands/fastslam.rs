@@ -1,15 +1,15 @@
 //! `diptych fastslam`: FastSLAM 1.0 / 2.0 on a step stream.
 
 use crate::CliError;
-use crate::args::{AssociationChoice, FastslamArgs, ResampleChoice};
+use crate::args::{FastslamArgs, ResampleChoice};
 use crate::load::{load, source_options};
 use crate::output::{planar_trajectory, print_json, progress_bar};
-use diptych_core::OnlineEstimator;
 use diptych_core::Stream;
+use diptych_core::{Association, Exclusion, OnlineEstimator, Rule};
 use diptych_datasets::tum::write_trajectory_file;
 use diptych_fastslam::summary::{RunSummary, run as run_filter};
 use diptych_fastslam::{
-    AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion, LogOddsConfig, ResamplingScheme,
+    FastSlam, FastSlamConfig, FastSlamVersion, LogOddsConfig, ResamplingScheme,
 };
 use serde::Serialize;
 use std::time::Duration;
@@ -18,30 +18,24 @@ use std::time::Duration;
 struct Report<'a> {
     dataset: &'a str,
     version: u8,
-    association: &'static str,
-    mutual_exclusion: bool,
+    association: Rule,
+    exclusion: Exclusion,
     negative_evidence: bool,
     seed: u64,
     #[serde(flatten)]
     summary: RunSummary,
 }
 
-fn association(args: &FastslamArgs, stream: &Stream) -> AssociationChoice {
-    args.association.unwrap_or_else(|| {
-        let all_known = stream
-            .steps
-            .iter()
-            .flat_map(|s| &s.observations)
-            .all(|o| o.landmark.is_some());
-        if all_known {
-            AssociationChoice::Known
-        } else {
-            AssociationChoice::Ml
-        }
-    })
+/// Whether every observation of `stream` carries a landmark id.
+pub(crate) fn all_known(stream: &Stream) -> bool {
+    stream
+        .steps
+        .iter()
+        .flat_map(|s| &s.observations)
+        .all(|o| o.landmark.is_some())
 }
 
-fn config(args: &FastslamArgs, association: AssociationChoice) -> FastSlamConfig {
+fn config(args: &FastslamArgs, association: Association) -> FastSlamConfig {
     let defaults = FastSlamConfig::default();
     let log_odds = LogOddsConfig {
         evidence_range: args.evidence_range.or(defaults.log_odds.evidence_range),
@@ -55,12 +49,7 @@ fn config(args: &FastslamArgs, association: AssociationChoice) -> FastSlamConfig
             FastSlamVersion::V2
         },
         particles: args.particles,
-        association: match association {
-            AssociationChoice::Known => AssociationRule::Known,
-            AssociationChoice::Ml => AssociationRule::MaximumLikelihood,
-            AssociationChoice::Mc => AssociationRule::MonteCarlo,
-        },
-        mutual_exclusion: args.mutex,
+        association,
         negative_evidence: args.negative_evidence,
         resampling: match args.resample {
             ResampleChoice::Systematic => ResamplingScheme::Systematic,
@@ -74,19 +63,14 @@ fn config(args: &FastslamArgs, association: AssociationChoice) -> FastSlamConfig
     }
 }
 
-fn association_name(choice: AssociationChoice) -> &'static str {
-    match choice {
-        AssociationChoice::Known => "known",
-        AssociationChoice::Ml => "ml",
-        AssociationChoice::Mc => "mc",
-    }
-}
-
 pub fn run(args: &FastslamArgs) -> Result<(), CliError> {
     let loaded = load(&args.dataset, &source_options(&args.dataset))?;
     let name = loaded.name.clone();
     let stream = loaded.into_stream()?;
-    let association = association(args, &stream);
+    let association = args
+        .association
+        .setting(all_known(&stream))
+        .map_err(|e| CliError::msg(e.to_string()))?;
     let config = config(args, association);
     config
         .validate()
@@ -108,8 +92,8 @@ pub fn run(args: &FastslamArgs) -> Result<(), CliError> {
     let report = Report {
         dataset: &name,
         version: args.version,
-        association: association_name(association),
-        mutual_exclusion: args.mutex,
+        association: association.rule,
+        exclusion: association.exclusion,
         negative_evidence: args.negative_evidence,
         seed: args.seed,
         summary,

@@ -1,19 +1,20 @@
 //! `diptych incremental`: iSAM2 over a pose graph fed pose by pose in id
 //! order, or over a step stream through the online estimator interface.
 
+use super::fastslam::all_known;
 use crate::CliError;
 use crate::args::{FactorizationChoice, IncrementalArgs};
 use crate::load::{load, source_options};
 use crate::output::{planar_trajectory, print_json, progress_bar};
-use diptych_core::{OnlineEstimator, PoseGraph, Stream};
+use diptych_core::{Association, OnlineEstimator, PoseGraph, Rule, Stream};
 use diptych_datasets::format::write_atomically;
 use diptych_datasets::source::Dataset;
 use diptych_datasets::tum::{trajectory_from_graph, write_trajectory_file};
 use diptych_eval::relabel_stream;
 use diptych_smoother::init::{InitStrategy, initialise};
 use diptych_smoother::isam2::{
-    Association, Factorization, Isam2Estimator, Isam2EstimatorConfig, Isam2Params,
-    RelinearizeThreshold, ReplayOptions, ReplayStep, replay_graph_with,
+    Factorization, Isam2Estimator, Isam2EstimatorConfig, Isam2Params, RelinearizeThreshold,
+    ReplayOptions, ReplayStep, replay_graph_with,
 };
 use diptych_smoother::{Problem, SolverOptions, optimize};
 use serde::Serialize;
@@ -229,7 +230,7 @@ fn known_replay(
         CliError::msg(format!("{name}: the associations do not cover the stream"))
     })?;
     let mut replay = Isam2Estimator::new(Isam2EstimatorConfig {
-        association: Association::Known,
+        association: Association::known(),
         ..*first.config()
     });
     let mut pass = run_pass(
@@ -254,12 +255,11 @@ fn known_replay(
 }
 
 fn online(args: &IncrementalArgs, name: &str, stream: &Stream) -> Result<Report, CliError> {
-    let all_known = stream
-        .steps
-        .iter()
-        .flat_map(|s| &s.observations)
-        .all(|o| o.landmark.is_some());
-    if args.known_replay && all_known {
+    let association = args
+        .association
+        .setting(all_known(stream))
+        .map_err(|e| CliError::msg(e.to_string()))?;
+    if args.known_replay && association.rule == Rule::Known {
         return Err(CliError::msg(
             "--known-replay needs a stream associated by nearest neighbour (observations without landmark ids)",
         ));
@@ -267,14 +267,7 @@ fn online(args: &IncrementalArgs, name: &str, stream: &Stream) -> Result<Report,
     let params = params(args)?;
     let config = Isam2EstimatorConfig {
         params,
-        association: if all_known {
-            Association::Known
-        } else {
-            Association::NearestNeighbour {
-                gate: 9.21,
-                new_landmark_gate: 13.8,
-            }
-        },
+        association,
         landmark_covariances: false,
         ..Isam2EstimatorConfig::default()
     };

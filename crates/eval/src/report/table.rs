@@ -78,7 +78,7 @@ pub fn summary_table(result: &ComparisonResult) -> String {
         result.config.runs,
         result.config.seed,
         result.config.noise_scale,
-        result.config.association
+        result.config.association.rule
     );
     for (i, row) in rows.iter().enumerate() {
         let cells: Vec<String> = row

@@ -19,6 +19,7 @@ use crate::factors::{
     Between, PosePrior, RangeBearing2 as RangeBearingResidual, RelativePosition2,
 };
 use crate::values::{L, Values, X};
+use diptych_core::association::{Association, AssociationError, Choice, Rule, decide_by_distance};
 use diptych_core::{
     Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream, Value, VarId,
 };
@@ -28,32 +29,19 @@ use nalgebra::{Matrix2, Matrix2x5, Matrix3, Matrix5, Vector2};
 use std::cell::OnceCell;
 use std::collections::{BTreeSet, HashMap};
 
-/// How observations are matched to landmarks.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Association {
-    /// Use the dataset's correspondence (`Observation::landmark`); an
-    /// observation without one (clutter) is ignored.
-    Known,
-    /// Nearest landmark by Mahalanobis distance of the innovation (the joint
-    /// marginal of the previous pose and the landmark, the step's motion
-    /// noise and the sensor noise): matched if the squared distance is below `gate`,
-    /// a new landmark if no landmark is within `new_landmark_gate`, and
-    /// discarded as ambiguous in between. Gates are chi-square quantiles
-    /// with 2 degrees of freedom (9.21: 99%; 13.8: 99.9%).
-    NearestNeighbour {
-        /// Squared Mahalanobis distance below which an observation is matched.
-        gate: f64,
-        /// Squared Mahalanobis distance beyond which it starts a new landmark.
-        new_landmark_gate: f64,
-    },
-}
-
 /// Configuration of [`Isam2Estimator`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Isam2EstimatorConfig {
     /// iSAM2 parameters.
     pub params: Isam2Params,
-    /// Data association.
+    /// Data association. Known: the dataset's correspondence
+    /// (`Observation::landmark`); an observation without one (clutter) is
+    /// ignored. Maximum likelihood: the nearest landmark by Mahalanobis
+    /// distance of the innovation (the joint marginal of the previous pose
+    /// and the landmark, the step's motion noise and the sensor noise),
+    /// decided by the setting's gates and exclusion
+    /// ([`diptych_core::association::decide_by_distance`]). Monte Carlo is
+    /// not supported (the first step reports it).
     pub association: Association,
     /// Variance added to the diagonal of every between factor's covariance
     /// (m^2, m^2, rad^2; default 1e-10).
@@ -73,7 +61,7 @@ impl Default for Isam2EstimatorConfig {
     fn default() -> Self {
         Self {
             params: Isam2Params::default(),
-            association: Association::Known,
+            association: Association::known(),
             motion_variance_floor: 1e-10,
             landmark_covariances: true,
             screen_candidates: true,
@@ -242,6 +230,15 @@ impl Isam2Estimator {
     }
 
     fn start(&mut self, stream: &Stream) -> Result<Setup, String> {
+        let association = self.config.association;
+        if association.rule == Rule::MonteCarlo {
+            return Err(AssociationError::Unsupported {
+                estimator: "isam2",
+                what: "Monte Carlo association",
+            }
+            .to_string());
+        }
+        association.validate().map_err(|e| e.to_string())?;
         let motion = stream
             .motion
             .model()
@@ -313,13 +310,7 @@ impl Isam2Estimator {
         view: &View<'_>,
         observations: &[Observation],
     ) -> Vec<Candidate> {
-        let Association::NearestNeighbour {
-            new_landmark_gate, ..
-        } = self.config.association
-        else {
-            return Vec::new();
-        };
-        if observations.is_empty() {
+        if self.config.association.rule == Rule::Known || observations.is_empty() {
             return Vec::new();
         }
         let pose = view.pose;
@@ -365,7 +356,8 @@ impl Isam2Estimator {
             };
             let reachable = observations.iter().any(|obs| {
                 let innovation = setup.sensing.residual(&obs.z, &predicted);
-                (innovation.transpose() * bound_inv * innovation)[(0, 0)] < new_landmark_gate
+                let d2 = (innovation.transpose() * bound_inv * innovation)[(0, 0)];
+                self.config.association.gates.holds(d2)
             });
             if reachable {
                 screened.push((id, position));
@@ -444,60 +436,60 @@ impl Isam2Estimator {
         )
     }
 
-    /// The landmark an observation is matched to under nearest-neighbour
-    /// association: `Some(Some(id))` matched, `Some(None)` new, `None` discarded.
+    /// The squared Mahalanobis distance `(id, d^2)` of `z` to each
+    /// candidate landmark.
     ///
     /// The innovation covariance is `[A H_l] Sigma [A H_l]^T + H_p Q H_p^T + R`
     /// with `H_p`, `H_l` the measurement Jacobians at the predicted pose,
     /// `A = H_p Ad(z^-1)` and `Sigma` the joint marginal of the previous pose
     /// and the landmark.
-    fn nearest(&self, setup: &Setup, view: &View<'_>, z: &Vector2<f64>) -> Option<Option<u64>> {
-        let Association::NearestNeighbour {
-            gate,
-            new_landmark_gate,
-        } = self.config.association
-        else {
-            return Some(None);
-        };
-        let mut best: Option<(f64, u64)> = None;
-        for c in view.candidates {
-            let (predicted, h_pose, h_landmark) =
-                setup.sensing.predict_with_jacobians(view.pose, &c.position);
-            let innovation = setup.sensing.residual(z, &predicted);
-            let mut h = Matrix2x5::zeros();
-            h.fixed_view_mut::<2, 3>(0, 0)
-                .copy_from(&(h_pose * view.transport));
-            h.fixed_view_mut::<2, 2>(0, 3).copy_from(&h_landmark);
-            let s = h * c.joint * h.transpose()
-                + h_pose * view.motion * h_pose.transpose()
-                + setup.sensing.noise().covariance();
-            let Some(s_inv) = s.try_inverse() else {
-                continue;
-            };
-            let d2 = (innovation.transpose() * s_inv * innovation)[(0, 0)];
-            if best.is_none_or(|(b, _)| d2 < b) {
-                best = Some((d2, c.id));
-            }
-        }
-        match best {
-            Some((d2, id)) if d2 < gate => Some(Some(id)),
-            Some((d2, _)) if d2 < new_landmark_gate => None,
-            _ => Some(None),
-        }
+    fn distances(setup: &Setup, view: &View<'_>, z: &Vector2<f64>) -> Vec<(u64, f64)> {
+        view.candidates
+            .iter()
+            .filter_map(|c| {
+                let (predicted, h_pose, h_landmark) =
+                    setup.sensing.predict_with_jacobians(view.pose, &c.position);
+                let innovation = setup.sensing.residual(z, &predicted);
+                let mut h = Matrix2x5::zeros();
+                h.fixed_view_mut::<2, 3>(0, 0)
+                    .copy_from(&(h_pose * view.transport));
+                h.fixed_view_mut::<2, 2>(0, 3).copy_from(&h_landmark);
+                let s = h * c.joint * h.transpose()
+                    + h_pose * view.motion * h_pose.transpose()
+                    + setup.sensing.noise().covariance();
+                let s_inv = s.try_inverse()?;
+                Some((c.id, (innovation.transpose() * s_inv * innovation)[(0, 0)]))
+            })
+            .collect()
     }
 
-    /// The landmark id of an observation, or `None` to ignore it.
-    fn associate(&mut self, setup: &Setup, view: &View<'_>, obs: &Observation) -> Option<u64> {
-        if self.config.association == Association::Known {
-            return obs.landmark;
+    /// The landmark id of each observation of a step, or `None` to ignore
+    /// it; a new landmark takes the next free id.
+    fn associate(
+        &mut self,
+        setup: &Setup,
+        view: &View<'_>,
+        observations: &[Observation],
+    ) -> Vec<Option<u64>> {
+        let association = self.config.association;
+        if association.rule == Rule::Known {
+            return observations.iter().map(|o| o.landmark).collect();
         }
-        match self.nearest(setup, view, &obs.z)? {
-            Some(id) => Some(id),
-            None => {
-                self.next_landmark += 1;
-                Some(self.next_landmark - 1)
-            }
-        }
+        let distances: Vec<Vec<(u64, f64)>> = observations
+            .iter()
+            .map(|o| Self::distances(setup, view, &o.z))
+            .collect();
+        decide_by_distance(&distances, &association.gates, association.exclusion)
+            .into_iter()
+            .map(|choice| match choice {
+                Choice::Existing(id) => Some(id),
+                Choice::New(_) => {
+                    self.next_landmark += 1;
+                    Some(self.next_landmark - 1)
+                }
+                Choice::Reject => None,
+            })
+            .collect()
     }
 
     fn try_step(&mut self, step: &Step) -> Result<(), String> {
@@ -527,10 +519,11 @@ impl Isam2Estimator {
         let mut new_landmarks = Vec::new();
         let mut chosen = Vec::with_capacity(step.observations.len());
         let next_landmark = self.next_landmark;
-        for obs in &step.observations {
+        let associated = self.associate(&setup, &view, &step.observations);
+        for (obs, id) in step.observations.iter().zip(associated) {
             let slot = chosen.len();
             chosen.push(None);
-            let Some(id) = self.associate(&setup, &view, obs) else {
+            let Some(id) = id else {
                 continue;
             };
             if !self.landmarks.contains(&id) && values.get(L(id)).is_none() {

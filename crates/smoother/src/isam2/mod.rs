@@ -73,7 +73,7 @@ mod replay;
 mod tree;
 
 pub use engine::Isam2;
-pub use estimator::{Association, Isam2Estimator, Isam2EstimatorConfig};
+pub use estimator::{Isam2Estimator, Isam2EstimatorConfig};
 pub use gating::{GatingCache, PoseMarginals};
 pub use replay::{ReplayOptions, ReplayReport, ReplayStep, replay_graph, replay_graph_with};
 

@@ -1,28 +1,32 @@
-//! Data association of one particle: maximum likelihood with a
-//! new-landmark threshold, Monte Carlo, and mutual exclusion (greedy or
-//! optimal).
+//! The choice rules: maximum likelihood with a new-landmark threshold,
+//! Monte Carlo, and mutual exclusion (greedy or optimal).
 //!
-//! Inputs are, per observation, the candidate landmarks with the log
-//! likelihood `log N(nu; 0, S)` of the observation under each, and the
-//! log of the new-landmark likelihood `p0` (Montemerlo and Thrun 2003,
-//! eq. 14): an observation whose best candidate is less likely than `p0`
-//! starts a new landmark.
+//! Inputs are, per observation, the candidate landmarks with a score, larger
+//! for a better fit: the log likelihood `log N(nu; 0, S)` of the observation
+//! under each (FastSLAM), or `-d^2 / 2` ([`decide_by_distance`], the EKF and
+//! iSAM2); and a threshold `log_p0` on that score, the log of the
+//! new-landmark likelihood `p0` (Montemerlo and Thrun 2003, eq. 14): an
+//! observation whose best candidate scores below `log_p0` starts a new
+//! landmark (`>= log_p0` matches, the same inclusive rule as [`Gates`]).
 
+use super::{Exclusion, Gates, Verdict, hungarian};
+use nalgebra::DMatrix;
 use rand::{Rng, RngExt};
 
 /// A candidate landmark for one observation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Candidate {
-    /// Landmark id in the particle's map.
+    /// Landmark id in the estimator's map.
     pub id: u64,
-    /// `log N(nu; 0, S)` of the observation under this landmark.
+    /// `log N(nu; 0, S)` of the observation under this landmark (or another
+    /// score, larger for a better fit, such as `-d^2 / 2`).
     pub log_likelihood: f64,
 }
 
 /// What one observation is attributed to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Choice {
-    /// An existing landmark of the particle's map.
+    /// An existing landmark of the estimator's map.
     Existing(u64),
     /// A new landmark, under the given id if the dataset names it.
     New(Option<u64>),
@@ -143,88 +147,89 @@ pub fn optimal_exclusive(candidates: &[Vec<Candidate>], log_p0: f64) -> Vec<Choi
         .fold(log_p0.abs(), f64::max);
     // Larger than any sum of feasible costs, yet small enough for exact sums.
     let forbidden = (finite_max + 1.0) * 4.0 * (rows as f64 + 1.0);
-    let mut cost = vec![vec![forbidden; columns]; rows];
+    let mut cost = DMatrix::from_element(rows, columns, forbidden);
     for (i, cands) in candidates.iter().enumerate() {
         for c in cands.iter().filter(|c| c.log_likelihood >= log_p0) {
             if let Ok(j) = ids.binary_search(&c.id) {
-                cost[i][j] = cost[i][j].min(-c.log_likelihood);
+                cost[(i, j)] = cost[(i, j)].min(-c.log_likelihood);
             }
         }
-        cost[i][ids.len() + i] = -log_p0;
+        cost[(i, ids.len() + i)] = -log_p0;
     }
-    hungarian(&cost)
+    let Ok(assignment) = hungarian(&cost) else {
+        // A score of +infinity: no finite assignment to optimise.
+        return greedy_exclusive(candidates, log_p0);
+    };
+    assignment
+        .row_to_column
         .into_iter()
-        .map(|j| {
-            if j < ids.len() {
-                Choice::Existing(ids[j])
-            } else {
-                Choice::New(None)
-            }
+        .map(|j| match j {
+            Some(j) if j < ids.len() => Choice::Existing(ids[j]),
+            _ => Choice::New(None),
         })
         .collect()
 }
 
-/// Minimum-cost assignment of every row of a `rows x columns` matrix
-/// (`rows <= columns`) to a distinct column: the column of each row.
-/// Shortest augmenting paths with potentials, `O(rows^2 columns)`.
-pub fn hungarian(cost: &[Vec<f64>]) -> Vec<usize> {
-    let n = cost.len();
-    let m = cost.first().map_or(0, Vec::len);
-    // 1-based arrays; column 0 is the virtual start.
-    let mut u = vec![0.0; n + 1];
-    let mut v = vec![0.0; m + 1];
-    let mut row_of_column = vec![0usize; m + 1];
-    let mut way = vec![0usize; m + 1];
-    for row in 1..=n {
-        row_of_column[0] = row;
-        let mut j0 = 0;
-        let mut min_to = vec![f64::INFINITY; m + 1];
-        let mut used = vec![false; m + 1];
-        loop {
-            used[j0] = true;
-            let i0 = row_of_column[j0];
-            let mut delta = f64::INFINITY;
-            let mut j1 = 0;
-            for j in 1..=m {
-                if used[j] {
-                    continue;
-                }
-                let reduced = cost[i0 - 1][j - 1] - u[i0] - v[j];
-                if reduced < min_to[j] {
-                    min_to[j] = reduced;
-                    way[j] = j0;
-                }
-                if min_to[j] < delta {
-                    delta = min_to[j];
-                    j1 = j;
-                }
-            }
-            for j in 0..=m {
-                if used[j] {
-                    u[row_of_column[j]] += delta;
-                    v[j] -= delta;
-                } else {
-                    min_to[j] -= delta;
-                }
-            }
-            j0 = j1;
-            if row_of_column[j0] == 0 {
-                break;
-            }
-        }
-        while j0 != 0 {
-            let j1 = way[j0];
-            row_of_column[j0] = row_of_column[j1];
-            j0 = j1;
-        }
+/// Decides every observation of a step, all against the same state, from
+/// the squared Mahalanobis distances `(landmark id, d^2)` of its candidate
+/// landmarks. Without exclusion each observation takes its nearest
+/// landmark's [`Gates::verdict`]. With exclusion the pairs within the match
+/// gate are assigned ([`greedy_exclusive`] in increasing `d^2`, or
+/// [`optimal_exclusive`] minimising the total `d^2`, leaving an observation
+/// unmatched costing the match gate), and an observation left unmatched
+/// starts a new landmark only if its nearest landmark is beyond the
+/// new-landmark gate (otherwise it is discarded as ambiguous).
+pub fn decide_by_distance(
+    distances: &[Vec<(u64, f64)>],
+    gates: &Gates,
+    exclusion: Exclusion,
+) -> Vec<Choice> {
+    let nearest = |found: &[(u64, f64)]| {
+        found
+            .iter()
+            .filter(|(_, d2)| !d2.is_nan())
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+            .copied()
+    };
+    let unmatched = |found: &[(u64, f64)]| match gates.verdict(nearest(found).map(|(_, d2)| d2)) {
+        Verdict::NewLandmark => Choice::New(None),
+        Verdict::Match | Verdict::Ambiguous => Choice::Reject,
+    };
+    if exclusion == Exclusion::Off {
+        return distances
+            .iter()
+            .map(|found| match nearest(found) {
+                Some((id, d2)) if gates.admits(d2) => Choice::Existing(id),
+                _ => unmatched(found),
+            })
+            .collect();
     }
-    let mut column_of_row = vec![0usize; n];
-    for j in 1..=m {
-        if row_of_column[j] != 0 {
-            column_of_row[row_of_column[j] - 1] = j - 1;
-        }
-    }
-    column_of_row
+    let scores: Vec<Vec<Candidate>> = distances
+        .iter()
+        .map(|found| {
+            found
+                .iter()
+                .filter(|(_, d2)| gates.admits(*d2))
+                .map(|&(id, d2)| Candidate {
+                    id,
+                    log_likelihood: -0.5 * d2,
+                })
+                .collect()
+        })
+        .collect();
+    let log_p0 = -0.5 * gates.matched;
+    let chosen = match exclusion {
+        Exclusion::Optimal => optimal_exclusive(&scores, log_p0),
+        Exclusion::Off | Exclusion::Greedy => greedy_exclusive(&scores, log_p0),
+    };
+    chosen
+        .into_iter()
+        .zip(distances)
+        .map(|(choice, found)| match choice {
+            Choice::Existing(id) => Choice::Existing(id),
+            Choice::New(_) | Choice::Reject => unmatched(found),
+        })
+        .collect()
 }
 
 fn best(cands: &[Candidate]) -> Option<&Candidate> {
@@ -318,33 +323,6 @@ mod tests {
     }
 
     #[test]
-    fn hungarian_matches_brute_force_on_small_matrices() {
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        for _ in 0..100 {
-            let cost: Vec<Vec<f64>> = (0..3)
-                .map(|_| (0..4).map(|_| rng.random_range(-5.0..5.0)).collect())
-                .collect();
-            let assignment = hungarian(&cost);
-            let total: f64 = assignment
-                .iter()
-                .enumerate()
-                .map(|(i, &j)| cost[i][j])
-                .sum();
-            let mut best = f64::INFINITY;
-            for a in 0..4 {
-                for b in 0..4 {
-                    for d in 0..4 {
-                        if a != b && b != d && a != d {
-                            best = best.min(cost[0][a] + cost[1][b] + cost[2][d]);
-                        }
-                    }
-                }
-            }
-            assert!((total - best).abs() < 1e-9, "{total} vs {best}");
-        }
-    }
-
-    #[test]
     fn monte_carlo_draws_in_proportion_to_likelihood() {
         let cands = vec![vec![c(1, 0.0), c(2, (3.0f64).ln())]];
         let mut rng = ChaCha8Rng::seed_from_u64(1);
@@ -368,5 +346,63 @@ mod tests {
         // Only a new landmark is open to the second observation: q = 1.
         let first = 50.0 - (1.0 + 50.0f64.exp()).ln();
         assert!((log_q - first).abs() < 1e-9, "{log_q}");
+    }
+
+    #[test]
+    fn decisions_by_distance_follow_the_gates_and_the_exclusion() {
+        let gates = Gates {
+            matched: 4.0,
+            new_landmark: 9.0,
+        };
+        // Both observations are nearest to landmark 1; the second is also
+        // within the gate of landmark 2. The third is ambiguous, the fourth
+        // is far from everything.
+        let distances = vec![
+            vec![(1, 0.5), (2, 6.0)],
+            vec![(1, 1.0), (2, 3.0)],
+            vec![(1, 7.0)],
+            vec![(2, 20.0)],
+            vec![],
+        ];
+        let off = decide_by_distance(&distances, &gates, Exclusion::Off);
+        assert_eq!(
+            off,
+            vec![
+                Choice::Existing(1),
+                Choice::Existing(1),
+                Choice::Reject,
+                Choice::New(None),
+                Choice::New(None)
+            ]
+        );
+        for exclusion in [Exclusion::Greedy, Exclusion::Optimal] {
+            let exclusive = decide_by_distance(&distances, &gates, exclusion);
+            assert_eq!(exclusive[..2], [Choice::Existing(1), Choice::Existing(2)]);
+            assert_eq!(exclusive[2..], off[2..], "{exclusion}");
+        }
+        // Greedy takes the nearest pair first and gives the other
+        // observation its next landmark within the gate.
+        let crossed = vec![vec![(1, 1.0), (2, 3.5)], vec![(1, 0.9), (2, 4.5)]];
+        assert_eq!(
+            decide_by_distance(&crossed, &gates, Exclusion::Greedy),
+            vec![Choice::Existing(2), Choice::Existing(1)]
+        );
+        let tight = vec![vec![(1, 1.0), (2, 1.0)], vec![(1, 0.9)]];
+        assert_eq!(
+            decide_by_distance(&tight, &gates, Exclusion::Greedy),
+            vec![Choice::Existing(2), Choice::Existing(1)]
+        );
+        // Greedy gives landmark 1 to the first observation and leaves the
+        // second one ambiguous; the optimum matches both (total d^2 3.2
+        // against 0.1 plus the gate 4.0 for leaving one unmatched).
+        let myopic = vec![vec![(1, 0.1), (2, 3.0)], vec![(1, 0.2)]];
+        assert_eq!(
+            decide_by_distance(&myopic, &gates, Exclusion::Greedy),
+            vec![Choice::Existing(1), Choice::Reject]
+        );
+        assert_eq!(
+            decide_by_distance(&myopic, &gates, Exclusion::Optimal),
+            vec![Choice::Existing(2), Choice::Existing(1)]
+        );
     }
 }

@@ -1,9 +1,13 @@
 //! Minimum-cost assignment (Kuhn 1955, Munkres 1957), in the O(n^2 m)
 //! shortest-augmenting-path form with dual potentials.
 
-use crate::MetricError;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
+
+/// A cost matrix with a NaN or infinite entry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("non-finite assignment cost")]
+pub struct NonFiniteCost;
 
 /// An optimal assignment of rows to columns.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -20,9 +24,9 @@ pub struct Assignment {
 /// `min(rows, columns)` pairs. O(n^2 m) for `n <= m` (O(n^3) when square).
 ///
 /// Errors: a non-finite entry (forbid a pair with a large finite cost).
-pub fn hungarian(cost: &DMatrix<f64>) -> Result<Assignment, MetricError> {
+pub fn hungarian(cost: &DMatrix<f64>) -> Result<Assignment, NonFiniteCost> {
     if cost.iter().any(|c| !c.is_finite()) {
-        return Err(MetricError::NonFinite("assignment cost"));
+        return Err(NonFiniteCost);
     }
     let (rows, columns) = cost.shape();
     let row_to_column = if rows <= columns {

@@ -1,4 +1,5 @@
-//! Chi-square and normal distribution functions for consistency bounds.
+//! Chi-square and normal distribution functions: consistency bounds and
+//! association gates.
 //!
 //! `chi2_cdf(x, k) = P(k/2, x/2)`, the regularized lower incomplete gamma
 //! function, evaluated by its power series for `x < a + 1` and by the
@@ -12,7 +13,19 @@
 //! alone is within about 1% for `k >= 3` in the central 95%, which is why it
 //! serves only as the start.
 
-use crate::MetricError;
+/// An argument outside the domain of a distribution function.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum QuantileError {
+    /// A probability not in the open interval (0, 1).
+    #[error("probability must lie in (0, 1)")]
+    Probability,
+    /// Degrees of freedom not positive and finite.
+    #[error("degrees of freedom must be positive and finite")]
+    DegreesOfFreedom,
+    /// A NaN argument.
+    #[error("non-finite chi-square argument")]
+    NotANumber,
+}
 
 const LANCZOS_G: f64 = 7.0;
 const LANCZOS: [f64; 9] = [
@@ -85,31 +98,27 @@ fn regularized_lower_gamma(a: f64, x: f64) -> f64 {
     }
 }
 
-fn check_probability(p: f64) -> Result<(), MetricError> {
+fn check_probability(p: f64) -> Result<(), QuantileError> {
     if p > 0.0 && p < 1.0 {
         Ok(())
     } else {
-        Err(MetricError::InvalidArgument(
-            "probability must lie in (0, 1)",
-        ))
+        Err(QuantileError::Probability)
     }
 }
 
-fn check_dof(dof: f64) -> Result<(), MetricError> {
+fn check_dof(dof: f64) -> Result<(), QuantileError> {
     if dof > 0.0 && dof.is_finite() {
         Ok(())
     } else {
-        Err(MetricError::InvalidArgument(
-            "degrees of freedom must be positive and finite",
-        ))
+        Err(QuantileError::DegreesOfFreedom)
     }
 }
 
 /// `Pr(X <= x)` for `X ~ chi^2(dof)`: `P(dof/2, x/2)`; 0 for `x <= 0`.
-pub fn chi2_cdf(x: f64, dof: f64) -> Result<f64, MetricError> {
+pub fn chi2_cdf(x: f64, dof: f64) -> Result<f64, QuantileError> {
     check_dof(dof)?;
     if x.is_nan() {
-        return Err(MetricError::NonFinite("chi-square argument"));
+        return Err(QuantileError::NotANumber);
     }
     Ok(regularized_lower_gamma(0.5 * dof, 0.5 * x))
 }
@@ -123,7 +132,7 @@ fn chi2_pdf(x: f64, dof: f64) -> f64 {
 /// The `p`-quantile of `chi^2(dof)`: `x` with `chi2_cdf(x, dof) = p`.
 ///
 /// Errors: `p` outside (0, 1) or `dof` not positive and finite.
-pub fn chi2_quantile(p: f64, dof: f64) -> Result<f64, MetricError> {
+pub fn chi2_quantile(p: f64, dof: f64) -> Result<f64, QuantileError> {
     check_probability(p)?;
     check_dof(dof)?;
     let z = normal_quantile(p)?;
@@ -168,7 +177,7 @@ fn normal_cdf(x: f64) -> f64 {
 /// Acklam's rational approximation (relative error below 1.2e-9), polished
 /// by two Newton steps on the normal CDF to near machine precision in the
 /// central range. Errors: `p` outside (0, 1).
-pub fn normal_quantile(p: f64) -> Result<f64, MetricError> {
+pub fn normal_quantile(p: f64) -> Result<f64, QuantileError> {
     check_probability(p)?;
     const A: [f64; 6] = [
         -3.969_683_028_665_376e1,
@@ -283,6 +292,11 @@ mod tests {
             );
             let back = chi2_cdf(q, dof).expect("valid");
             assert!((back - p).abs() < 1e-11, "round trip {p} {dof}");
+        }
+        for p in [0.9f64, 0.99, 0.999, 1.0 - 1e-9] {
+            let exact = -2.0 * (-p).ln_1p();
+            let q = chi2_quantile(p, 2.0).expect("valid");
+            assert!((q - exact).abs() < 1e-7 * exact, "p {p}: {q} vs {exact}");
         }
         assert!(chi2_quantile(0.5, 0.0).is_err());
         assert!(chi2_quantile(0.0, 3.0).is_err());
