@@ -39,11 +39,12 @@ use diptych_core::stream::{
 };
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::motion::{VelocityControl, VelocityModel};
-use diptych_models::{Control, MotionModel, wrap_angle};
+use diptych_models::noise::standard_normal;
+use diptych_models::{Control, MeasurementModel, MotionModel};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal, Poisson, StandardNormal};
+use rand_distr::{Distribution, Normal, Poisson};
 use std::collections::BTreeMap;
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
@@ -585,10 +586,6 @@ pub fn simulate(config: &SimConfig) -> Result<Stream, SimConfigError> {
     })
 }
 
-fn normal(rng: &mut ChaCha8Rng) -> f64 {
-    StandardNormal.sample(rng)
-}
-
 /// The noise-free velocity model (exact arcs) and the nominal noisy one.
 struct Models {
     exact: VelocityModel,
@@ -611,13 +608,13 @@ fn drive(
             let mut controls = Vec::with_capacity(pieces.len());
             for u in pieces {
                 let [var_v, var_omega, var_gamma] = nominal.control_variances(u);
-                let gamma = s * var_gamma.sqrt() * normal(rng);
+                let gamma = s * var_gamma.sqrt() * standard_normal(rng);
                 pose = exact
                     .predict(&pose, u)
                     .compose(&Se2::new(0.0, 0.0, gamma * u.dt));
                 controls.push(Control::Velocity {
-                    v: u.v + s * var_v.sqrt() * normal(rng),
-                    omega: u.omega + s * var_omega.sqrt() * normal(rng),
+                    v: u.v + s * var_v.sqrt() * standard_normal(rng),
+                    omega: u.omega + s * var_omega.sqrt() * standard_normal(rng),
                     dt: u.dt,
                 });
             }
@@ -629,7 +626,11 @@ fn drive(
                 .fold(*pose, |p, u| models.exact.predict(&p, u));
             let delta = pose.between(&next);
             let [sx, sy, st] = config.odometry_sigmas;
-            let noise = Vector3::new(sx * normal(rng), sy * normal(rng), st * normal(rng)) * s;
+            let noise = Vector3::new(
+                sx * standard_normal(rng),
+                sy * standard_normal(rng),
+                st * standard_normal(rng),
+            ) * s;
             let covariance = Matrix3::from_diagonal(&Vector3::new(sx * sx, sy * sy, st * st));
             let measured = delta.retract(&noise);
             (
@@ -640,14 +641,6 @@ fn drive(
                 }],
             )
         }
-    }
-}
-
-/// The measurement of a body-frame point in the sensor's units.
-fn measure(kind: SensorKind, d: &Vector2<f64>) -> Vector2<f64> {
-    match kind {
-        SensorKind::RangeBearing => Vector2::new(d.norm(), d.y.atan2(d.x)),
-        SensorKind::Position2 => *d,
     }
 }
 
@@ -666,36 +659,46 @@ fn sense(
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<Observation>, SimConfigError> {
     let sensor = &config.sensor;
-    let noise = sensor.noise().map_err(|e| SimConfigError(e.to_string()))?;
+    let model_error = |e: diptych_models::NoiseError| SimConfigError(e.to_string());
+    let declared = sensor.model().map_err(model_error)?;
+    // The noise actually applied: the declared standard deviations times
+    // the scale (none at scale 0).
+    let scale = config.measurement_noise_scale;
+    let applied = (scale > 0.0)
+        .then(|| {
+            Sensor {
+                covariance: sensor.covariance * (scale * scale),
+                ..*sensor
+            }
+            .model()
+        })
+        .transpose()
+        .map_err(model_error)?;
     let mut observations = Vec::new();
     for (&id, l) in landmarks {
         let d = pose.inverse_act(l);
         if !sensor.sees(&d) || rng.random::<f64>() >= config.detection_probability {
             continue;
         }
-        let z = measure(sensor.kind, &d) + noise.sample(rng) * config.measurement_noise_scale;
+        let z = match &applied {
+            Some(model) => model.sample(pose, l, rng),
+            None => declared.predict(pose, l),
+        };
         observations.push(Observation {
-            z: wrap_measurement(sensor.kind, z),
+            z,
             landmark: Some(id),
         });
     }
     for _ in 0..clutter_count(config.clutter_rate, rng) {
         let d = random_in_footprint(sensor, rng);
         observations.push(Observation {
-            z: measure(sensor.kind, &d),
+            z: declared.predict(&Se2::identity(), &d),
             landmark: None,
         });
     }
     observations
         .sort_by(|a, b| bearing_of(sensor.kind, &a.z).total_cmp(&bearing_of(sensor.kind, &b.z)));
     Ok(observations)
-}
-
-fn wrap_measurement(kind: SensorKind, z: Vector2<f64>) -> Vector2<f64> {
-    match kind {
-        SensorKind::RangeBearing => Vector2::new(z.x, wrap_angle(z.y)),
-        SensorKind::Position2 => z,
-    }
 }
 
 fn clutter_count(rate: f64, rng: &mut ChaCha8Rng) -> usize {

@@ -22,11 +22,10 @@ use diptych_core::{Stream, StreamMotion};
 use diptych_datasets::simulator::{SIM_WORLDS, SimConfig, SimWorld, simulate};
 use diptych_datasets::stream_embedded::{EMBEDDED_STREAMS, embedded_stream};
 use diptych_geometry::LieGroup;
-use diptych_models::Control;
-use nalgebra::{Matrix3, Vector3};
+use diptych_models::noise::{sample_semidefinite, standard_normal};
+use diptych_models::{Control, VelocityControl, VelocityModel};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 /// The data a comparison runs on.
 #[derive(Clone, Debug, PartialEq)]
@@ -121,15 +120,12 @@ pub fn perturbed(stream: &Stream, noise_scale: f64, seed: u64) -> Stream {
     out
 }
 
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    StandardNormal.sample(rng)
-}
-
 /// One control with `extra` times its declared standard deviations of
 /// zero-mean Gaussian noise added: in the increment's right tangent for
-/// odometry, to `(v, omega)` for the velocity model (variances
-/// `a1 v^2 + a2 omega^2`, `a3 v^2 + a4 omega^2`), to speed and steering for
-/// the Ackermann model.
+/// odometry (its covariance sampled with every correlation,
+/// [`sample_semidefinite`]), to `(v, omega)` for the velocity model
+/// ([`VelocityModel::perturbed_control`]: the model's `v`, `omega` and
+/// final-rotation noise), to speed and steering for the Ackermann model.
 fn perturb_control(
     control: &Control,
     motion: &StreamMotion,
@@ -138,15 +134,17 @@ fn perturb_control(
 ) -> Control {
     match (*control, *motion) {
         (Control::Odometry { delta, covariance }, _) => Control::Odometry {
-            delta: delta.retract(&(tangent_noise(&covariance, rng) * extra)),
+            delta: delta.retract(&(sample_semidefinite(&covariance, rng) * extra)),
             covariance,
         },
-        (Control::Velocity { v, omega, dt }, StreamMotion::Velocity { alphas: a }) => {
-            let sigma_v = (a[0] * v * v + a[1] * omega * omega).max(0.0).sqrt();
-            let sigma_omega = (a[2] * v * v + a[3] * omega * omega).max(0.0).sqrt();
+        (Control::Velocity { v, omega, dt }, StreamMotion::Velocity { alphas }) => {
+            let Ok(model) = VelocityModel::new(alphas) else {
+                return *control;
+            };
+            let u = model.perturbed_control(&VelocityControl { v, omega, dt }, extra, rng);
             Control::Velocity {
-                v: v + extra * sigma_v * gaussian(rng),
-                omega: omega + extra * sigma_omega * gaussian(rng),
+                v: u.v,
+                omega: u.omega,
                 dt,
             }
         }
@@ -162,23 +160,81 @@ fn perturb_control(
                 ..
             },
         ) => Control::Ackermann {
-            speed: speed + extra * sigma_speed * gaussian(rng),
-            steering: steering + extra * sigma_steering * gaussian(rng),
+            speed: speed + extra * sigma_speed * standard_normal(rng),
+            steering: steering + extra * sigma_steering * standard_normal(rng),
             dt,
         },
         (other, _) => other,
     }
 }
 
-/// A sample of `N(0, covariance)` over `[x, y, theta]`: by Cholesky, or from
-/// the clamped diagonal when the covariance is singular.
-fn tangent_noise(covariance: &Matrix3<f64>, rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    let white = Vector3::new(gaussian(rng), gaussian(rng), gaussian(rng));
-    match covariance.cholesky() {
-        Some(c) => c.l() * white,
-        None => covariance
-            .diagonal()
-            .map(|v| v.max(0.0).sqrt())
-            .component_mul(&white),
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diptych_geometry::Se2;
+    use nalgebra::Matrix3;
+
+    /// The simulated loop with every control replaced by `control` under `motion`.
+    fn stream_of(control: Control, motion: StreamMotion) -> Stream {
+        let mut stream = simulate(&SimConfig::default()).expect("simulates");
+        stream.motion = motion;
+        for step in &mut stream.steps {
+            step.controls = vec![control];
+        }
+        stream
+    }
+
+    fn controls(stream: &Stream) -> impl Iterator<Item = &Control> {
+        stream.steps.iter().flat_map(|s| &s.controls)
+    }
+
+    #[test]
+    fn a_singular_correlated_odometry_covariance_keeps_its_correlation() {
+        // x and y perfectly correlated and no heading noise: not positive
+        // definite; every perturbation is a translation along x = y.
+        let covariance = Matrix3::new(0.04, 0.04, 0.0, 0.04, 0.04, 0.0, 0.0, 0.0, 0.0);
+        let control = Control::Odometry {
+            delta: Se2::identity(),
+            covariance,
+        };
+        let noisy = perturbed(&stream_of(control, StreamMotion::Odometry), 2.0, 5);
+        let mut moved = 0;
+        for c in controls(&noisy) {
+            let Control::Odometry { delta, .. } = c else {
+                panic!("an odometry control");
+            };
+            let (x, y) = (delta.x(), delta.y());
+            assert!((x - y).abs() < 1e-6, "correlation lost: {x} against {y}");
+            moved += usize::from(x.abs() > 1e-3);
+        }
+        assert!(moved > 100, "{moved} controls perturbed");
+    }
+
+    #[test]
+    fn velocity_controls_carry_the_final_rotation_noise() {
+        // Only the final-rotation term: var(gamma) = a5 v^2 = 0.01.
+        let alphas = [0.0, 0.0, 0.0, 0.0, 0.01, 0.0];
+        let control = Control::Velocity {
+            v: 1.0,
+            omega: 0.0,
+            dt: 1.0,
+        };
+        let stream = stream_of(control, StreamMotion::Velocity { alphas });
+        let noisy = perturbed(&stream, 2.0, 9);
+        let omegas: Vec<f64> = controls(&noisy)
+            .map(|c| match c {
+                Control::Velocity { omega, .. } => *omega,
+                _ => f64::NAN,
+            })
+            .collect();
+        let n = omegas.len() as f64;
+        let variance = omegas.iter().map(|w| w * w).sum::<f64>() / n;
+        // (s^2 - 1) var(gamma) = 0.03; standard error about 0.03 sqrt(2 / n).
+        let expected = 3.0 * 0.01;
+        let tolerance = 5.0 * expected * (2.0 / n).sqrt();
+        assert!(
+            (variance - expected).abs() < tolerance,
+            "omega variance {variance} against {expected} over {n} controls"
+        );
     }
 }

@@ -16,10 +16,10 @@ use crate::view::Sector;
 use diptych_core::association::{self, Candidate, Choice, Exclusion, Rule};
 use diptych_core::{Observation, Step};
 use diptych_geometry::{LieGroup, Se2};
+use diptych_models::noise::sample_semidefinite;
 use diptych_models::{MeasurementModel, compound};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
-use rand::{Rng, RngExt};
-use rand_distr::StandardNormal;
+use rand::Rng;
 use std::cell::RefCell;
 
 /// One hypothesis: a pose, a path and a map.
@@ -345,7 +345,7 @@ impl Particle {
             covariance =
                 i_kh * covariance * i_kh.transpose() + gain * measurement_cov * gain.transpose();
         }
-        let xi = mean + sqrt_psd(&covariance) * standard_normal3(rng);
+        let xi = mean + sample_semidefinite(&covariance, rng);
         (predicted.retract(&xi), log_factor)
     }
 
@@ -545,27 +545,4 @@ pub(crate) fn log_gaussian(
 
 fn symmetrise2(m: &Matrix2<f64>) -> Matrix2<f64> {
     (m + m.transpose()) * 0.5
-}
-
-/// A square root `L` with `L L^T = covariance` for a positive semi-definite
-/// matrix (Cholesky, or the eigen decomposition with negative eigenvalues
-/// clamped to zero when Cholesky fails).
-fn sqrt_psd(covariance: &Matrix3<f64>) -> Matrix3<f64> {
-    let symmetric = (covariance + covariance.transpose()) * 0.5;
-    if let Some(cholesky) = symmetric.cholesky() {
-        return cholesky.l();
-    }
-    let eigen = symmetric.symmetric_eigen();
-    let roots = eigen
-        .eigenvalues
-        .map(|v| if v > 0.0 { v.sqrt() } else { 0.0 });
-    eigen.eigenvectors * Matrix3::from_diagonal(&roots)
-}
-
-fn standard_normal3<R: Rng + ?Sized>(rng: &mut R) -> Vector3<f64> {
-    Vector3::new(
-        rng.sample(StandardNormal),
-        rng.sample(StandardNormal),
-        rng.sample(StandardNormal),
-    )
 }

@@ -3,10 +3,18 @@ use nalgebra::{Matrix1, Matrix2, Matrix2x1, SMatrix, SVector, UnitComplex, Vecto
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
 
-/// Wraps an angle (radians) to (-pi, pi].
+/// Wraps an angle (radians) to (-pi, pi]. An angle already in that range
+/// is returned unchanged (bit for bit); others lose only the rounding of one
+/// `% TAU` and one addition of `TAU`.
 pub fn wrap_angle(theta: f64) -> f64 {
-    let r = theta.rem_euclid(TAU);
-    if r > PI { r - TAU } else { r }
+    let r = theta % TAU;
+    if r <= -PI {
+        r + TAU
+    } else if r > PI {
+        r - TAU
+    } else {
+        r
+    }
 }
 
 /// Planar rotation, stored as a unit complex number. Tangent `[theta]`

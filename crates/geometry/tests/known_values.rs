@@ -28,6 +28,11 @@ fn wrap_angle_maps_into_half_open_interval() {
     assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
     assert!((wrap_angle(-0.5 - 4.0 * PI) + 0.5).abs() < 1e-12);
     assert!((wrap_angle(0.25) - 0.25).abs() == 0.0);
+    // In range: unchanged, bit for bit (a wrap through `rem_euclid` moves
+    // small negative angles by the rounding of `theta + TAU`).
+    for theta in [-0.1, -1e-3, -2.5, -PI + 1e-9, 1e-17, -1e-17, 3.0] {
+        assert_eq!(wrap_angle(theta), theta, "{theta}");
+    }
 }
 
 #[test]

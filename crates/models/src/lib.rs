@@ -20,6 +20,7 @@ pub mod noise;
 pub mod world;
 
 pub use chi2::{QuantileError, chi2_cdf, chi2_quantile, normal_quantile};
+pub use diptych_geometry::wrap_angle;
 pub use measurement::MeasurementModel;
 pub use measurement::{
     AnySensorModel, Point3, Position2, RangeBearing2, RelativePose, RelativePose2, RelativePose3,
@@ -29,15 +30,3 @@ pub use motion::{
     MotionModel, OdometryControl, OdometryModel, VelocityControl, VelocityModel, compound,
 };
 pub use noise::{Gaussian, NoiseError};
-
-/// Wraps an angle to (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = a % two_pi;
-    if r <= -std::f64::consts::PI {
-        r += two_pi;
-    } else if r > std::f64::consts::PI {
-        r -= two_pi;
-    }
-    r
-}

@@ -1,10 +1,9 @@
 //! Planar motion models: SE2 odometry increments, the velocity model
 //! (Probabilistic Robotics 5.3) and the Ackermann vehicle of Victoria Park.
 
-use crate::noise::sample_semidefinite;
+use crate::noise::{sample_semidefinite, standard_normal};
 use diptych_geometry::{LieGroup, Se2};
 use nalgebra::{Matrix2, Matrix3, Matrix3x2, SMatrix, Vector3};
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 /// One control input, as carried by a dataset's step stream.
@@ -228,6 +227,32 @@ impl VelocityModel {
         Se2::new(distance * a, distance * b, phi)
     }
 
+    /// A control perturbed by `scale` times the model's control noise, for
+    /// adding noise to recorded controls: `v` and `omega` with the variances
+    /// of [`VelocityModel::control_variances`] times `scale^2`, and the final
+    /// rotation rate `gamma`, which a `(v, omega)` control cannot carry,
+    /// folded into `omega` (`omega + n_omega + n_gamma`), so that the
+    /// heading increment has the model's variance `(var_omega + var_gamma)
+    /// scale^2 dt^2` exactly (the arc's position then moves with it, to first
+    /// order in `omega dt`). Three standard normal draws, in the order `v`,
+    /// `omega`, `gamma`.
+    pub fn perturbed_control<R: rand::Rng + ?Sized>(
+        &self,
+        u: &VelocityControl,
+        scale: f64,
+        rng: &mut R,
+    ) -> VelocityControl {
+        let [var_v, var_omega, var_gamma] = self.control_variances(u);
+        let n_v = var_v.sqrt() * standard_normal(rng);
+        let n_omega = var_omega.sqrt() * standard_normal(rng);
+        let n_gamma = var_gamma.sqrt() * standard_normal(rng);
+        VelocityControl {
+            v: u.v + scale * n_v,
+            omega: u.omega + scale * (n_omega + n_gamma),
+            dt: u.dt,
+        }
+    }
+
     /// Variances of `v`, `omega` and `gamma` (the diagonal of `M`).
     pub fn control_variances(&self, u: &VelocityControl) -> [f64; 3] {
         let [a1, a2, a3, a4, a5, a6] = self.alphas;
@@ -275,13 +300,12 @@ impl MotionModel for VelocityModel {
 
     fn sample<R: rand::Rng + ?Sized>(&self, pose: &Se2, u: &VelocityControl, rng: &mut R) -> Se2 {
         let [var_v, var_omega, var_gamma] = self.control_variances(u);
-        let mut normal = || -> f64 { StandardNormal.sample(rng) };
         let noisy = VelocityControl {
-            v: u.v + var_v.sqrt() * normal(),
-            omega: u.omega + var_omega.sqrt() * normal(),
+            v: u.v + var_v.sqrt() * standard_normal(rng),
+            omega: u.omega + var_omega.sqrt() * standard_normal(rng),
             dt: u.dt,
         };
-        let gamma = var_gamma.sqrt() * normal();
+        let gamma = var_gamma.sqrt() * standard_normal(rng);
         self.predict(pose, &noisy)
             .compose(&Se2::new(0.0, 0.0, gamma * u.dt))
     }
@@ -473,10 +497,9 @@ impl MotionModel for AckermannModel {
     }
 
     fn sample<R: rand::Rng + ?Sized>(&self, pose: &Se2, u: &AckermannControl, rng: &mut R) -> Se2 {
-        let mut normal = || -> f64 { StandardNormal.sample(rng) };
         let noisy = AckermannControl {
-            speed: u.speed + self.sigma_speed * normal(),
-            steering: u.steering + self.sigma_steering * normal(),
+            speed: u.speed + self.sigma_speed * standard_normal(rng),
+            steering: u.steering + self.sigma_steering * standard_normal(rng),
             dt: u.dt,
         };
         self.predict(pose, &noisy)

@@ -147,28 +147,45 @@ impl<const D: usize> Gaussian<D> {
     }
 }
 
-/// A vector of `D` independent standard normal draws.
+/// One standard normal draw.
+pub fn standard_normal<G: Rng + ?Sized>(rng: &mut G) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+/// A vector of `D` independent standard normal draws, in index order.
 pub fn standard_normal_vector<const D: usize, G: Rng + ?Sized>(rng: &mut G) -> SVector<f64, D> {
-    SVector::from_fn(|_, _| StandardNormal.sample(rng))
+    SVector::from_fn(|_, _| standard_normal(rng))
+}
+
+/// A square root `L` with `L L^T = covariance` of a 3x3 covariance that may
+/// be only positive semi-definite (for instance zero in some directions, or
+/// perfectly correlated): the lower Cholesky factor of its symmetric part
+/// when that is positive definite, otherwise `V sqrt(max(Lambda, 0))` from
+/// its symmetric eigendecomposition (negative eigenvalues clamped to zero),
+/// which keeps every correlation. A covariance with a NaN or infinite entry
+/// gives zero.
+pub fn sqrt_semidefinite(covariance: &Matrix3<f64>) -> Matrix3<f64> {
+    if !all_finite(covariance) {
+        return Matrix3::zeros();
+    }
+    let symmetric = (covariance + covariance.transpose()) * 0.5;
+    if let Some(cholesky) = symmetric.cholesky() {
+        return cholesky.l();
+    }
+    let eigen = symmetric.symmetric_eigen();
+    let scales = eigen.eigenvalues.map(|l| l.max(0.0).sqrt());
+    eigen.eigenvectors * Matrix3::from_diagonal(&scales)
 }
 
 /// Draws a zero-mean sample with a 3x3 covariance that may be only positive
-/// semi-definite (for instance zero in some directions), as carried by an
-/// odometry control. Uses a symmetric eigendecomposition with negative
-/// eigenvalues clamped to zero; a covariance with a NaN or infinite entry
-/// gives zero.
+/// semi-definite, as carried by an odometry control or a proposal
+/// distribution: `L n` with `L` of [`sqrt_semidefinite`] and `n` standard
+/// normal (three draws).
 pub fn sample_semidefinite<G: Rng + ?Sized>(
     covariance: &Matrix3<f64>,
     rng: &mut G,
 ) -> Vector3<f64> {
-    if !all_finite(covariance) {
-        return Vector3::zeros();
-    }
-    let symmetric = (covariance + covariance.transpose()) * 0.5;
-    let eigen = symmetric.symmetric_eigen();
-    let scales = eigen.eigenvalues.map(|l| l.max(0.0).sqrt());
-    let standard = standard_normal_vector::<3, G>(rng);
-    eigen.eigenvectors * standard.component_mul(&scales)
+    sqrt_semidefinite(covariance) * standard_normal_vector::<3, G>(rng)
 }
 
 fn all_finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {

@@ -181,6 +181,36 @@ fn samples_have_the_covariance_and_whiten_to_unit_covariance() {
     assert_close(&(raw_cov / scale), &(cov / scale), 0.05);
 }
 
+/// A covariance that is singular because two directions are perfectly
+/// correlated: its square root reproduces it, and every draw keeps the
+/// correlation (`x == y`) rather than sampling the diagonal.
+#[test]
+fn semidefinite_sampling_keeps_correlations() {
+    use diptych_models::noise::{sample_semidefinite, sqrt_semidefinite};
+    let correlated = Matrix3::new(1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.25);
+    let root = sqrt_semidefinite(&correlated);
+    assert_close(&(root * root.transpose()), &correlated, 1e-12);
+    let spd = random_spd(&mut ChaCha8Rng::seed_from_u64(3));
+    let cholesky = sqrt_semidefinite(&spd);
+    assert_close(&(cholesky * cholesky.transpose()), &spd, 1e-12);
+    assert_eq!(
+        cholesky[(0, 1)],
+        0.0,
+        "lower triangular for a definite covariance"
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let samples: Vec<Vector3<f64>> = (0..20_000)
+        .map(|_| sample_semidefinite(&correlated, &mut rng))
+        .collect();
+    for s in &samples {
+        assert!((s.x - s.y).abs() < 1e-6, "{s}");
+    }
+    let (_, cov) = sample_covariance(&samples);
+    assert_close(&cov, &correlated, 0.05);
+    let nan = Matrix3::from_element(f64::NAN);
+    assert_eq!(sample_semidefinite(&nan, &mut rng), Vector3::zeros());
+}
+
 #[test]
 fn mahalanobis_and_whitened_jacobian_agree_with_the_information() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
