@@ -2,10 +2,10 @@
 //! with very few particles FastSLAM 2.0 is far more accurate than 1.0, and
 //! 2.0 with one particle is about as accurate as 1.0 with many.
 
-use diptych::core::OnlineEstimator;
+use diptych::core::{Association, OnlineEstimator};
 use diptych::datasets::simulator::{SimConfig, simulate};
 use diptych::eval::{ScoreSettings, score_online};
-use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
+use diptych::fastslam::{FastSlam, FastSlamConfig, FastSlamVersion};
 
 /// Mean ATE (m) over seeds 1 to 4 on `sim:loop`, known association.
 fn mean_ate(version: FastSlamVersion, particles: usize) -> f64 {
@@ -22,12 +22,11 @@ fn mean_ate(version: FastSlamVersion, particles: usize) -> f64 {
             let config = FastSlamConfig {
                 version,
                 particles,
-                association: AssociationRule::Known,
+                association: Association::known(),
                 seed,
                 ..FastSlamConfig::default()
             };
             let mut filter = FastSlam::from_stream(config, &stream).expect("valid config");
-            filter.reset(&stream);
             for step in &stream.steps {
                 filter.step(step).expect("stream runs");
             }

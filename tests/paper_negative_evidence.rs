@@ -3,16 +3,16 @@
 //! ones, and on MRCLAM (a camera that detects a landmark in view on a
 //! quarter to a half of its frames) it no longer deletes real landmarks.
 
+use diptych::core::Association;
 use diptych::core::{OnlineEstimator, Stream};
 use diptych::datasets::simulator::{SimConfig, simulate};
 use diptych::datasets::stream_embedded::embedded_stream;
 use diptych::eval::{ScoreSettings, score_online};
-use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
+use diptych::fastslam::{FastSlam, FastSlamConfig, FastSlamVersion};
 
 /// A filter of `config` run over every step of `stream`.
 fn run(stream: &Stream, config: FastSlamConfig) -> FastSlam {
     let mut filter = FastSlam::from_stream(config, stream).expect("valid config");
-    filter.reset(stream);
     for step in &stream.steps {
         filter.step(step).expect("stream runs");
     }
@@ -76,7 +76,7 @@ fn negative_evidence_keeps_the_mrclam_landmarks() {
     let config = FastSlamConfig {
         version: FastSlamVersion::V2,
         particles: 20,
-        association: AssociationRule::Known,
+        association: Association::known(),
         ..FastSlamConfig::default()
     };
     let landmarks_and_ate = |negative_evidence| {

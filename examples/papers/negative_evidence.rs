@@ -13,10 +13,11 @@ use crate::odometry_noise::{
     PARK_BLOCK, median, parallel_map, park_world, prefix, tick_label, victoria_park,
 };
 use crate::{AnyResult, COLOURS, Options, SEED, create_dir, register_font, stats_json};
+use diptych::core::Association;
 use diptych::core::{OnlineEstimator, Stream};
 use diptych::datasets::simulator::simulate;
 use diptych::eval::{ScoreSettings, score_online};
-use diptych::fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
+use diptych::fastslam::{FastSlam, FastSlamConfig, FastSlamVersion};
 use plotters::prelude::*;
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -68,7 +69,7 @@ fn filter_config(negative_evidence: bool, seed: u64) -> FastSlamConfig {
     FastSlamConfig {
         version: FastSlamVersion::V2,
         particles: PARTICLES,
-        association: AssociationRule::MaximumLikelihood,
+        association: Association::maximum_likelihood(),
         negative_evidence,
         seed,
         ..FastSlamConfig::default()
@@ -130,7 +131,7 @@ const CSV_HEADER: &str = "dataset,clutter_rate,seed,negative_evidence,landmarks,
 
 /// `filter` run over every step of `stream`; the wall-clock time, s.
 fn run_filter(filter: &mut FastSlam, stream: &Stream) -> Result<f64, String> {
-    filter.reset(stream);
+    filter.reset(stream).map_err(|e| e.to_string())?;
     let start = Instant::now();
     for step in &stream.steps {
         filter.step(step).map_err(|e| e.to_string())?;

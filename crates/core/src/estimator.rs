@@ -1,5 +1,6 @@
 //! The online estimator interface that iSAM2, FastSLAM and EKF-SLAM share.
 
+use crate::association::AssociationError;
 use crate::error::InvalidData;
 use crate::stream::{Step, Stream};
 use diptych_geometry::Se2;
@@ -68,6 +69,9 @@ pub enum SetupError {
     /// The stream's sensor geometry is unusable.
     #[error("sensor: {0}")]
     Sensor(String),
+    /// The association setting is invalid or not supported by the estimator.
+    #[error(transparent)]
+    Association(#[from] AssociationError),
     /// The estimator could not be initialised on the stream's first pose.
     #[error("initial pose: {0}")]
     Initialisation(String),

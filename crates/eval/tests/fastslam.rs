@@ -2,20 +2,17 @@
 //! this crate's metrics ([`score_online`]) as `diptych compare` and
 //! `diptych fastslam` score it.
 
-use diptych_core::{OnlineEstimator, Stream};
+use diptych_core::{Association, Exclusion, OnlineEstimator, Stream};
 use diptych_datasets::simulator::{LandmarkField, Route, SimConfig, SimWorld, simulate};
 use diptych_eval::{
     AlignmentMode, EstimateScore, ScoreSettings, ate_se2, pair_with_truth, score_online,
 };
-use diptych_fastslam::{
-    AssociationRule, ExclusionSolver, FastSlam, FastSlamConfig, FastSlamVersion, LogOddsConfig,
-};
+use diptych_fastslam::{FastSlam, FastSlamConfig, FastSlamVersion, LogOddsConfig};
 use nalgebra::Vector2;
 
 /// A filter of `config` run over every step of `stream`, and its scores.
 fn run_config(stream: &Stream, config: FastSlamConfig) -> (FastSlam, EstimateScore) {
     let mut filter = FastSlam::from_stream(config, stream).expect("valid config");
-    filter.reset(stream);
     for step in &stream.steps {
         filter.step(step).expect("stream runs");
     }
@@ -44,7 +41,7 @@ fn known(version: FastSlamVersion, particles: usize) -> FastSlamConfig {
     FastSlamConfig {
         version,
         particles,
-        association: AssociationRule::Known,
+        association: Association::known(),
         ..FastSlamConfig::default()
     }
 }
@@ -106,8 +103,7 @@ fn unknown_association_resolves_close_landmark_pairs() {
     let stream = close_pairs_world();
     let config = FastSlamConfig {
         particles: 100,
-        mutual_exclusion: true,
-        exclusion_solver: ExclusionSolver::Optimal,
+        association: Association::maximum_likelihood().with_exclusion(Exclusion::Optimal),
         ..FastSlamConfig::default()
     };
     let (_, scores) = run_config(&stream, config);
@@ -162,7 +158,7 @@ fn negative_evidence_removes_clutter_landmarks() {
     let stream = simulate(&sim).expect("valid simulation");
     let base = FastSlamConfig {
         particles: 20,
-        mutual_exclusion: true,
+        association: Association::maximum_likelihood().with_exclusion(Exclusion::Greedy),
         ..FastSlamConfig::default()
     };
     let (without, _) = run_config(&stream, base);

@@ -15,7 +15,7 @@
 //! - The pose estimate ([`FastSlam::mean_pose_and_covariance`]) is the
 //!   weighted mean and covariance of the particles before each step's
 //!   resampling.
-//! - Data association per particle ([`association`]): known, maximum
+//! - Data association per particle ([`diptych_core::association`]): known, maximum
 //!   likelihood with the new-landmark threshold `p0`, Monte Carlo, with
 //!   optional mutual exclusion (greedy or Hungarian). Negative evidence keeps
 //!   a log-odds existence per landmark, lowered for the landmarks inside the
@@ -33,7 +33,6 @@
 //! the best particle's associations); scoring them against ground truth is
 //! `diptych-eval`'s job.
 
-pub mod association;
 pub mod config;
 pub mod filter;
 pub mod map;
@@ -43,9 +42,7 @@ pub mod path;
 pub mod resample;
 pub mod view;
 
-pub use config::{
-    AssociationRule, ExclusionSolver, FastSlamConfig, FastSlamVersion, LogOddsConfig,
-};
+pub use config::{FastSlamConfig, FastSlamVersion, LogOddsConfig};
 pub use filter::{FastSlam, WeightCollapse};
 pub use map::{Landmark, LandmarkMap};
 pub use models::SensorModel;

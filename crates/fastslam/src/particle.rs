@@ -8,17 +8,17 @@
 //! current mean `x_pred * Exp(mu)`, with the measurement Jacobian with
 //! respect to `xi` being `H_right * Jr(mu)`.
 
-use crate::association::{self, Candidate, Choice};
-use crate::config::{AssociationRule, ExclusionSolver, FastSlamConfig, FastSlamVersion};
+use crate::config::{FastSlamConfig, FastSlamVersion};
 use crate::map::{Landmark, LandmarkMap};
 use crate::path::Path;
 use crate::view::Sector;
+use diptych_core::association::{self, Candidate, Choice, Exclusion, Rule};
 use diptych_core::{Observation, Step};
 use diptych_geometry::{LieGroup, Se2};
+use diptych_models::noise::sample_semidefinite;
 use diptych_models::{Control, MeasurementModel, MotionModel, compound};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
-use rand::{Rng, RngExt};
-use rand_distr::StandardNormal;
+use rand::Rng;
 use std::cell::RefCell;
 
 /// One hypothesis: a pose, a path and a map.
@@ -220,7 +220,7 @@ impl Particle {
         R: Rng + ?Sized,
     {
         let config = ctx.config;
-        if config.association == AssociationRule::Known {
+        if config.association.rule == Rule::Known {
             let choices = observations
                 .iter()
                 .map(|o| match o.landmark {
@@ -241,22 +241,19 @@ impl Particle {
         }
         let candidates = &*candidates;
         let log_p0 = config.new_landmark_log_likelihood;
-        let exclusive = config.mutual_exclusion && observations.len() > 1;
-        let (mut choices, log_draw) = match (config.association, exclusive, config.exclusion_solver)
-        {
-            (AssociationRule::MonteCarlo, false, _) => {
-                association::monte_carlo(candidates, log_p0, rng)
-            }
-            (AssociationRule::MonteCarlo, true, _) => {
+        let exclusion = if observations.len() > 1 {
+            config.association.exclusion
+        } else {
+            Exclusion::Off
+        };
+        let (mut choices, log_draw) = match (config.association.rule, exclusion) {
+            (Rule::MonteCarlo, Exclusion::Off) => association::monte_carlo(candidates, log_p0, rng),
+            (Rule::MonteCarlo, Exclusion::Greedy | Exclusion::Optimal) => {
                 association::monte_carlo_exclusive(candidates, log_p0, rng)
             }
-            (_, false, _) => (association::maximum_likelihood(candidates, log_p0), 0.0),
-            (_, true, ExclusionSolver::Greedy) => {
-                (association::greedy_exclusive(candidates, log_p0), 0.0)
-            }
-            (_, true, ExclusionSolver::Optimal) => {
-                (association::optimal_exclusive(candidates, log_p0), 0.0)
-            }
+            (_, Exclusion::Off) => (association::maximum_likelihood(candidates, log_p0), 0.0),
+            (_, Exclusion::Greedy) => (association::greedy_exclusive(candidates, log_p0), 0.0),
+            (_, Exclusion::Optimal) => (association::optimal_exclusive(candidates, log_p0), 0.0),
         };
         // An observation the inverse model refuses had no candidates, so it
         // was drawn as a new landmark with probability one.
@@ -347,7 +344,7 @@ impl Particle {
             covariance =
                 i_kh * covariance * i_kh.transpose() + gain * measurement_cov * gain.transpose();
         }
-        let xi = mean + sqrt_psd(&covariance) * standard_normal3(rng);
+        let xi = mean + sample_semidefinite(&covariance, rng);
         (predicted.retract(&xi), log_factor)
     }
 
@@ -547,27 +544,4 @@ pub(crate) fn log_gaussian(
 
 fn symmetrise2(m: &Matrix2<f64>) -> Matrix2<f64> {
     (m + m.transpose()) * 0.5
-}
-
-/// A square root `L` with `L L^T = covariance` for a positive semi-definite
-/// matrix (Cholesky, or the eigen decomposition with negative eigenvalues
-/// clamped to zero when Cholesky fails).
-fn sqrt_psd(covariance: &Matrix3<f64>) -> Matrix3<f64> {
-    let symmetric = (covariance + covariance.transpose()) * 0.5;
-    if let Some(cholesky) = symmetric.cholesky() {
-        return cholesky.l();
-    }
-    let eigen = symmetric.symmetric_eigen();
-    let roots = eigen
-        .eigenvalues
-        .map(|v| if v > 0.0 { v.sqrt() } else { 0.0 });
-    eigen.eigenvectors * Matrix3::from_diagonal(&roots)
-}
-
-fn standard_normal3<R: Rng + ?Sized>(rng: &mut R) -> Vector3<f64> {
-    Vector3::new(
-        rng.sample(StandardNormal),
-        rng.sample(StandardNormal),
-        rng.sample(StandardNormal),
-    )
 }

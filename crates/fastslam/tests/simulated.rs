@@ -3,15 +3,14 @@
 //! tests that score the estimate (ATE, association accuracy, map) are in
 //! `crates/eval/tests/fastslam.rs`.
 
-use diptych_core::{OnlineEstimator, Stream};
+use diptych_core::{Association, OnlineEstimator, Rule, Stream};
 use diptych_datasets::simulator::{SimConfig, simulate};
-use diptych_fastslam::{AssociationRule, FastSlam, FastSlamConfig, FastSlamVersion};
+use diptych_fastslam::{FastSlam, FastSlamConfig, FastSlamVersion};
 use nalgebra::Matrix2;
 
 /// A filter of `config` run over every step of `stream`.
 fn run_config(stream: &Stream, config: FastSlamConfig) -> FastSlam {
     let mut filter = FastSlam::from_stream(config, stream).expect("valid config");
-    filter.reset(stream);
     for step in &stream.steps {
         filter.step(step).expect("stream runs");
     }
@@ -35,7 +34,7 @@ fn known(version: FastSlamVersion, particles: usize) -> FastSlamConfig {
     FastSlamConfig {
         version,
         particles,
-        association: AssociationRule::Known,
+        association: Association::known(),
         ..FastSlamConfig::default()
     }
 }
@@ -51,7 +50,7 @@ fn an_observation_100_sigma_away_keeps_weights_finite() {
             o.z.x += 100.0 * sigma_range;
         }
     }
-    for association in [AssociationRule::Known, AssociationRule::MaximumLikelihood] {
+    for association in [Association::known(), Association::maximum_likelihood()] {
         for version in [FastSlamVersion::V1, FastSlamVersion::V2] {
             let config = FastSlamConfig {
                 version,
@@ -71,7 +70,7 @@ fn an_observation_100_sigma_away_keeps_weights_finite() {
             }
             let particles = filter.estimate().particles.expect("particles");
             assert!(particles.iter().all(|p| p.weight.is_finite()));
-            if association == AssociationRule::MaximumLikelihood {
+            if association.rule == Rule::MaximumLikelihood {
                 // The far observations started new landmarks instead of
                 // corrupting the old ones.
                 assert!(filter.best().map().len() > 10);
@@ -91,7 +90,7 @@ fn the_estimate_is_identical_for_one_and_two_threads() {
     stream.steps.truncate(60);
     let config = FastSlamConfig {
         particles: 30,
-        association: AssociationRule::MonteCarlo,
+        association: Association::monte_carlo(),
         negative_evidence: true,
         ..FastSlamConfig::default()
     };

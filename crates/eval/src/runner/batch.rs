@@ -4,9 +4,10 @@
 
 use super::online::{OnlineOutcome, Produced};
 use crate::EvalError;
-use crate::estimators::{AssociationMode, EstimatorKind};
+use crate::estimators::EstimatorKind;
 use crate::results::{BatchStart, RunStatus, SolveSummary};
 use diptych_core::stream_graph::stream_to_pose_graph;
+use diptych_core::{Association, Rule};
 use diptych_core::{PoseGraph, Stream, Value, VarId, initialise_by_chaining};
 use diptych_geometry::Se2;
 use diptych_smoother::{Problem, SolverOptions, Values, optimize};
@@ -99,7 +100,7 @@ pub(super) fn cheapest_start(
     graph: &PoseGraph,
     problem: &Problem,
     online: &[Produced],
-    association: AssociationMode,
+    association: Association,
     relabelled: bool,
 ) -> Result<(BatchStart, f64, Option<Values>), EvalError> {
     let dead_reckoning_cost = problem.cost().map_err(smoother_error)?;
@@ -109,7 +110,7 @@ pub(super) fn cheapest_start(
         .filter(|p| p.outcome.status == RunStatus::Completed)
     {
         let shared_ids =
-            association == AssociationMode::Known || (relabelled && p.kind == EstimatorKind::Isam2);
+            association.rule == Rule::Known || (relabelled && p.kind == EstimatorKind::Isam2);
         let Some(values) = warm_start(graph, &p.outcome, shared_ids) else {
             continue;
         };
@@ -132,12 +133,12 @@ pub(super) fn cheapest_start(
 pub(super) fn run_batch(
     stream: &Stream,
     online: &[Produced],
-    association: AssociationMode,
+    association: Association,
     time_limit: Option<Duration>,
 ) -> Result<(OnlineOutcome, SolveSummary), EvalError> {
-    let relabelled = match association {
-        AssociationMode::Known => None,
-        AssociationMode::MaximumLikelihood => relabelled_by_isam2(stream, online),
+    let relabelled = match association.rule {
+        Rule::Known => None,
+        Rule::MaximumLikelihood | Rule::MonteCarlo => relabelled_by_isam2(stream, online),
     };
     let graph = stream_to_pose_graph(relabelled.as_ref().unwrap_or(stream))?;
     let mut problem = Problem::from_graph(&graph).map_err(smoother_error)?;
@@ -239,7 +240,7 @@ mod tests {
 
     /// The batch optimum of `stream` under known association.
     fn optimum(stream: &Stream) -> OnlineOutcome {
-        run_batch(stream, &[], AssociationMode::Known, None)
+        run_batch(stream, &[], Association::known(), None)
             .expect("batch solves")
             .0
     }
@@ -375,7 +376,7 @@ mod tests {
             ),
         ];
         let (start, cost, values) =
-            cheapest_start(&graph, &problem, &candidates, AssociationMode::Known, false)
+            cheapest_start(&graph, &problem, &candidates, Association::known(), false)
                 .expect("costs");
         assert_eq!(start, BatchStart::Estimate(EstimatorKind::FastSlam2));
         assert_eq!(cost, dead_reckoning);
@@ -387,7 +388,7 @@ mod tests {
             &graph,
             &problem,
             &candidates[..3],
-            AssociationMode::Known,
+            Association::known(),
             false,
         )
         .expect("costs");
@@ -419,13 +420,13 @@ mod tests {
         };
         let own = BatchStart::Estimate(EstimatorKind::Isam2);
         assert_eq!(
-            start(AssociationMode::Known, false),
+            start(Association::known(), false),
             BatchStart::DeadReckoning
         );
         assert_eq!(
-            start(AssociationMode::MaximumLikelihood, true),
+            start(Association::maximum_likelihood(), true),
             BatchStart::DeadReckoning
         );
-        assert_eq!(start(AssociationMode::MaximumLikelihood, false), own);
+        assert_eq!(start(Association::maximum_likelihood(), false), own);
     }
 }

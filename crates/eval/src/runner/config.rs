@@ -1,8 +1,9 @@
 //! What a comparison runs and how: [`CompareConfig`] and its checks.
 
-use crate::estimators::{AssociationMode, EstimatorKind};
+use crate::estimators::EstimatorKind;
 use crate::scoring::ScoreSettings;
 use crate::{EvalError, RpeDelta};
+use diptych_core::Association;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 
@@ -20,7 +21,7 @@ pub struct CompareConfig {
     /// Multiplier of the motion noise actually applied (see [`crate::source`]).
     pub noise_scale: f64,
     /// Data association of the online estimators.
-    pub association: AssociationMode,
+    pub association: Association,
     /// Pose pairs of the RPE.
     pub rpe_delta: RpeDelta,
     /// Gate of the landmark assignment of the map error, m.
@@ -57,7 +58,7 @@ impl Default for CompareConfig {
             runs: 20,
             seed: 1,
             noise_scale: 1.0,
-            association: AssociationMode::Known,
+            association: Association::known(),
             rpe_delta: score.rpe_delta,
             map_gate: score.map_gate,
             loop_min_gap: 100,

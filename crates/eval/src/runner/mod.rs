@@ -2,7 +2,7 @@
 //! Carlo runs in parallel, metrics per estimator and run.
 //!
 //! Run `r` gets its stream from [`StreamSource::stream_for_run`] (seed
-//! `seed + r`); under [`AssociationMode::Known`] observations without a
+//! `seed + r`); under known association ([`diptych_core::Rule::Known`]) observations without a
 //! landmark id are then dropped. Every online estimator of the run consumes
 //! that same stream step by step (their own randomness is seeded with
 //! `seed + r` too), recording after each step the [`Snapshot`] of its
@@ -61,13 +61,14 @@ pub use config::CompareConfig;
 pub use progress::{Progress, ProgressCallback, ProgressEvent};
 
 use crate::EvalError;
-use crate::estimators::{AssociationMode, EstimatorKind, EstimatorSettings, online_estimator};
+use crate::estimators::{EstimatorKind, EstimatorSettings, online_estimator};
 use crate::loop_closure::find_loop_closure;
 use crate::peak_memory_bytes;
 use crate::results::{ComparisonResult, RunRecord, RunStatus};
 use crate::scoring::pose_times;
 use crate::source::StreamSource;
 use batch::{run_batch, smoother_error};
+use diptych_core::Rule;
 use diptych_core::Stream;
 use diptych_core::stream_graph::stream_to_pose_graph;
 use diptych_smoother::Problem;
@@ -205,7 +206,7 @@ fn run_one(
             peak_memory_bytes,
         });
     }
-    let mut cost_problem = if config.association == AssociationMode::Known {
+    let mut cost_problem = if config.association.rule == Rule::Known {
         let graph = stream_to_pose_graph(stream)?;
         Some(Problem::from_graph(&graph).map_err(smoother_error)?)
     } else {

@@ -3,8 +3,9 @@
 
 use super::config::CompareConfig;
 use super::prepare::has_ids;
-use crate::estimators::{AssociationMode, EstimatorKind};
+use crate::estimators::EstimatorKind;
 use crate::results::{BatchStart, ComparisonResult, RunStatus};
+use diptych_core::Rule;
 use diptych_core::Stream;
 use std::collections::BTreeMap;
 
@@ -20,8 +21,8 @@ pub(super) fn notes(stream: &Stream, config: &CompareConfig) -> Vec<String> {
     if truth.is_none_or(|t| t.landmarks.is_empty()) {
         notes.push("no true landmarks: no map error".into());
     }
-    let batch_takes_isam2_ids = config.association == AssociationMode::MaximumLikelihood
-        && config.estimators.contains(&EstimatorKind::Isam2);
+    let batch_takes_isam2_ids =
+        config.association.rule != Rule::Known && config.estimators.contains(&EstimatorKind::Isam2);
     if config.estimators.contains(&EstimatorKind::Batch) {
         if batch_takes_isam2_ids {
             notes.push(
@@ -34,7 +35,7 @@ pub(super) fn notes(stream: &Stream, config: &CompareConfig) -> Vec<String> {
             );
         }
     }
-    if config.association == AssociationMode::MaximumLikelihood {
+    if config.association.rule != Rule::Known {
         notes.push("graph cost is scored under known association only".into());
     }
     notes

@@ -2,8 +2,8 @@
 
 use super::config::CompareConfig;
 use crate::EvalError;
-use crate::estimators::AssociationMode;
 use crate::source::StreamSource;
+use diptych_core::Rule;
 use diptych_core::Stream;
 
 /// Drops observations without a landmark id (and their truth entries).
@@ -53,7 +53,7 @@ pub(super) fn prepare_stream(
 ) -> Result<Stream, EvalError> {
     let mut stream = source.stream_for_run(config.seed, run, config.noise_scale)?;
     stream.validate()?;
-    if config.association == AssociationMode::Known {
+    if config.association.rule == Rule::Known {
         if has_observations(&stream) && !has_ids(&stream) {
             return Err(EvalError::Config(format!(
                 "`{}` has no landmark ids: use maximum-likelihood association",
@@ -68,6 +68,7 @@ pub(super) fn prepare_stream(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use diptych_core::Association;
     use diptych_datasets::simulator::{SimConfig, simulate};
 
     #[test]
@@ -107,7 +108,7 @@ mod tests {
             assert_eq!(&kept, ids);
         }
         let ml = CompareConfig {
-            association: AssociationMode::MaximumLikelihood,
+            association: Association::maximum_likelihood(),
             ..config
         };
         assert_eq!(prepare_stream(&source, &ml, 0).expect("stream"), all);
