@@ -231,8 +231,19 @@ impl Stream {
                 .chain([&s.min_range, &s.max_range, &s.half_fov]),
         ) || s.min_range < 0.0
             || s.max_range < s.min_range
+            || s.half_fov <= 0.0
         {
-            return Err("sensor parameters are not finite or not ordered".into());
+            return Err("sensor parameters are not finite or not ordered \
+                 (0 <= min_range <= max_range, half_fov > 0)"
+                .into());
+        }
+        if s.reliable_range.is_some_and(|r| r.is_nan() || r <= 0.0)
+            || s.detection_probability
+                .is_some_and(|p| p.is_nan() || p <= 0.0 || p > 1.0)
+        {
+            return Err(
+                "sensor reliable_range must be > 0 and detection_probability in (0, 1]".into(),
+            );
         }
         let mut previous = self.initial_time;
         for (i, step) in self.steps.iter().enumerate() {

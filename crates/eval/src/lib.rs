@@ -67,7 +67,7 @@ pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};
 pub use error::EvalError;
 pub use estimators::{EstimatorKind, Snapshot, TrackedEstimator};
 pub use loop_closure::{LoopClosure, find_loop_closure};
-pub use map::{LandmarkMatch, MapError, map_error};
+pub use map::{LandmarkMatch, MapScore, map_error};
 pub use nees::{
     NeesBand, average_nees_band, nees, pose_nees_se2, pose_nees_se3,
     sample_covariance_is_degenerate,

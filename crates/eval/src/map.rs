@@ -21,9 +21,10 @@ pub struct LandmarkMatch {
     pub error: f64,
 }
 
-/// Map error of an estimated landmark set.
+/// The map error of an estimated landmark set: its matches to the true
+/// landmarks, the spurious and the missed ones, and their RMSE.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct MapError {
+pub struct MapScore {
     /// `sqrt(1/m sum_k error_k^2)` over the `m` matches; `None` without matches.
     pub rmse: Option<f64>,
     /// The assigned pairs, each within the gate.
@@ -52,7 +53,7 @@ pub fn map_error<const D: usize>(
     truth: &BTreeMap<u64, SVector<f64, D>>,
     gate: f64,
     alignment: Option<&Similarity<D>>,
-) -> Result<MapError, MetricError> {
+) -> Result<MapScore, MetricError> {
     if !(gate > 0.0 && gate.is_finite()) {
         return Err(MetricError::InvalidArgument(
             "gate must be positive and finite",
@@ -87,7 +88,7 @@ pub fn map_error<const D: usize>(
     let rmse = (!matches.is_empty()).then(|| {
         (matches.iter().map(|m| m.error * m.error).sum::<f64>() / matches.len() as f64).sqrt()
     });
-    Ok(MapError {
+    Ok(MapScore {
         rmse,
         missed: true_list.len() - matches.len(),
         spurious: estimated.len() - matches.len(),

@@ -4,10 +4,11 @@
 
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use diptych_core::{Association, Observation, Rule, Sensor, SensorKind, Step};
-use diptych_fastslam::{FastSlam, FastSlamConfig, Landmark, LandmarkMap, SensorModel};
+use diptych_fastslam::{FastSlam, FastSlamConfig, Landmark, LandmarkMap};
 use diptych_geometry::Se2;
 use diptych_models::{
-    AnyMotionModel, Control, Gaussian, MeasurementModel, RangeBearing2, VelocityModel,
+    AnyMotionModel, AnySensorModel, Control, Gaussian, MeasurementModel, RangeBearing2,
+    VelocityModel,
 };
 use nalgebra::{Matrix2, Vector2};
 use rand::{RngExt, SeedableRng};
@@ -44,7 +45,7 @@ fn bench_step(c: &mut Criterion) {
         detection_probability: None,
     };
     let noise = Gaussian::from_covariance(sensor.covariance).expect("valid noise");
-    let measurement = SensorModel::RangeBearing(RangeBearing2::new(noise));
+    let measurement = AnySensorModel::RangeBearing(RangeBearing2::new(noise));
     let motion = AnyMotionModel::Velocity(
         VelocityModel::new([0.01, 0.001, 0.001, 0.01, 0.0005, 0.0005]).expect("valid alphas"),
     );

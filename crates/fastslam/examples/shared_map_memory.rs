@@ -5,10 +5,11 @@
 //! `/proc/self/status` (Linux).
 
 use diptych_core::{Observation, Sensor, SensorKind, Step};
-use diptych_fastslam::{FastSlam, FastSlamConfig, Landmark, LandmarkMap, SensorModel};
+use diptych_fastslam::{FastSlam, FastSlamConfig, Landmark, LandmarkMap};
 use diptych_geometry::Se2;
 use diptych_models::{
-    AnyMotionModel, Control, Gaussian, MeasurementModel, MotionModel, RangeBearing2, VelocityModel,
+    AnyMotionModel, AnySensorModel, Control, Gaussian, MeasurementModel, MotionModel,
+    RangeBearing2, VelocityModel,
 };
 use nalgebra::{Matrix2, Vector2};
 use rand::{RngExt, SeedableRng};
@@ -71,7 +72,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         reliable_range: None,
         detection_probability: None,
     };
-    let measurement = SensorModel::RangeBearing(RangeBearing2::new(Gaussian::from_covariance(
+    let measurement = AnySensorModel::RangeBearing(RangeBearing2::new(Gaussian::from_covariance(
         sensor.covariance,
     )?));
     let motion = AnyMotionModel::Velocity(VelocityModel::new([

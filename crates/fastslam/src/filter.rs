@@ -3,9 +3,8 @@
 
 use crate::config::{FastSlamConfig, FastSlamVersion};
 use crate::map::LandmarkMap;
-use crate::models::{SensorModel, motion_model, sensor_model};
 use crate::particle::{Particle, StepContext};
-use crate::path::{Path, distinct_ancestors};
+use crate::path::{ParticlePath, distinct_ancestors};
 use crate::resample::{effective_sample_size, normalize_log_weights, resample};
 use crate::view::Sector;
 use diptych_core::Rule;
@@ -13,7 +12,7 @@ use diptych_core::{
     Estimate, EstimatorError, OnlineEstimator, ParticleState, Sensor, SetupError, Step, Stream,
 };
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{AnyMotionModel, compound};
+use diptych_models::{AnyMotionModel, AnySensorModel, compound};
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -32,7 +31,7 @@ use std::cell::OnceCell;
 pub struct FastSlam {
     config: FastSlamConfig,
     motion: AnyMotionModel,
-    measurement: SensorModel,
+    measurement: AnySensorModel,
     sensor: Sensor,
     /// Whether the last reset (or the constructor) succeeded; a step of a
     /// filter whose reset failed is an error.
@@ -123,8 +122,8 @@ impl FastSlam {
     /// A filter for `stream`: the motion model from [`Stream::motion`], the
     /// measurement model from [`Stream::sensor`], particles at the initial pose.
     pub fn from_stream(config: FastSlamConfig, stream: &Stream) -> Result<Self, SetupError> {
-        let motion = motion_model(&stream.motion)?;
-        let measurement = sensor_model(&stream.sensor)?;
+        let motion = stream.motion.model()?;
+        let measurement = stream.sensor.model()?;
         stream.validate()?;
         Self::with_models(
             config,
@@ -141,7 +140,7 @@ impl FastSlam {
     pub fn with_models(
         config: FastSlamConfig,
         motion: AnyMotionModel,
-        measurement: SensorModel,
+        measurement: AnySensorModel,
         sensor: Sensor,
         initial_pose: Se2,
     ) -> Result<Self, SetupError> {
@@ -248,7 +247,7 @@ impl FastSlam {
 
     /// Distinct ancestors `lag` steps back among the current particles.
     pub fn distinct_ancestors(&self, lag: usize) -> usize {
-        let paths: Vec<&Path> = self.particles.iter().map(Particle::path).collect();
+        let paths: Vec<&ParticlePath> = self.particles.iter().map(Particle::path).collect();
         distinct_ancestors(&paths, lag)
     }
 
@@ -467,8 +466,8 @@ impl OnlineEstimator for FastSlam {
     /// filter with [`FastSlam::from_stream`] for another kind of stream).
     fn reset(&mut self, stream: &Stream) -> Result<(), SetupError> {
         self.ready = false;
-        self.motion = motion_model(&stream.motion)?;
-        self.measurement = sensor_model(&stream.sensor)?;
+        self.motion = stream.motion.model()?;
+        self.measurement = stream.sensor.model()?;
         stream.validate()?;
         self.sensor = stream.sensor;
         self.restart(stream.initial_pose);

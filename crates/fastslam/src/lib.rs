@@ -36,7 +36,6 @@
 pub mod config;
 pub mod filter;
 pub mod map;
-pub mod models;
 pub mod particle;
 pub mod path;
 pub mod resample;
@@ -45,7 +44,6 @@ pub mod view;
 pub use config::{FastSlamConfig, FastSlamVersion, LogOddsConfig};
 pub use filter::{FastSlam, WeightCollapse};
 pub use map::{Landmark, LandmarkMap};
-pub use models::SensorModel;
 pub use particle::Particle;
-pub use path::Path;
+pub use path::ParticlePath;
 pub use resample::ResamplingScheme;

@@ -10,7 +10,7 @@
 
 use crate::config::{FastSlamConfig, FastSlamVersion};
 use crate::map::{Landmark, LandmarkMap};
-use crate::path::Path;
+use crate::path::ParticlePath;
 use crate::view::Sector;
 use diptych_core::association::{self, Candidate, Choice, Exclusion, Rule};
 use diptych_core::{Observation, Step};
@@ -26,7 +26,7 @@ use std::cell::RefCell;
 pub struct Particle {
     pose: Se2,
     map: LandmarkMap,
-    path: Path,
+    path: ParticlePath,
     log_weight: f64,
     log_likelihood: f64,
 }
@@ -53,7 +53,7 @@ impl Particle {
         Self {
             pose,
             map: LandmarkMap::new(cell_size),
-            path: Path::start(pose),
+            path: ParticlePath::start(pose),
             log_weight: 0.0,
             log_likelihood: 0.0,
         }
@@ -76,7 +76,7 @@ impl Particle {
         &self.map
     }
     /// The particle's path (shared with its relatives).
-    pub fn path(&self) -> &Path {
+    pub fn path(&self) -> &ParticlePath {
         &self.path
     }
     /// Unnormalised log weight since the last resampling.

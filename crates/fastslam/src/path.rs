@@ -45,11 +45,11 @@ impl Drop for PathNode {
 
 /// A particle's path: a pointer to the newest node of the ancestry tree.
 #[derive(Clone, Debug)]
-pub struct Path {
+pub struct ParticlePath {
     head: Arc<PathNode>,
 }
 
-impl Path {
+impl ParticlePath {
     /// A path of one pose (the initial pose, step 0).
     pub fn start(pose: Se2) -> Self {
         Self {
@@ -129,7 +129,7 @@ impl Path {
 /// Number of distinct nodes among the paths' ancestors `lag` steps back: 1
 /// means every particle descends from one pose there (path degeneracy,
 /// Bailey et al. 2006).
-pub fn distinct_ancestors(paths: &[&Path], lag: usize) -> usize {
+pub fn distinct_ancestors(paths: &[&ParticlePath], lag: usize) -> usize {
     let mut pointers: Vec<*const PathNode> = paths
         .iter()
         .map(|p| p.ancestor(lag) as *const PathNode)
@@ -145,7 +145,7 @@ mod tests {
 
     #[test]
     fn a_long_path_reads_back_and_drops_without_recursion() {
-        let mut path = Path::start(Se2::new(0.0, 0.0, 0.0));
+        let mut path = ParticlePath::start(Se2::new(0.0, 0.0, 0.0));
         for k in 1..200_000 {
             path = path.extended(Se2::new(k as f64, 0.0, 0.0), vec![Some(k as u64)]);
         }
