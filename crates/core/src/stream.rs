@@ -207,13 +207,25 @@ impl Stream {
     /// ordered, and ground truth sized to the steps (`poses` empty or
     /// `steps + 1` long, `associations` empty or one entry per observation).
     pub fn validate(&self) -> Result<(), crate::InvalidData> {
-        self.check().map_err(|message| crate::InvalidData {
-            name: self.name.clone(),
-            message,
-        })
+        self.check_inputs()
+            .and_then(|()| self.truth.as_ref().map_or(Ok(()), |t| self.check_truth(t)))
+            .map_err(|message| self.invalid(message))
     }
 
-    fn check(&self) -> Result<(), String> {
+    /// [`Stream::validate`] without the ground truth: what an estimator
+    /// checks when it is reset, since it never reads the truth.
+    pub fn validate_inputs(&self) -> Result<(), crate::InvalidData> {
+        self.check_inputs().map_err(|message| self.invalid(message))
+    }
+
+    fn invalid(&self, message: String) -> crate::InvalidData {
+        crate::InvalidData {
+            name: self.name.clone(),
+            message,
+        }
+    }
+
+    fn check_inputs(&self) -> Result<(), String> {
         if !pose_finite(&self.initial_pose)
             || !all_finite(self.initial_covariance.iter())
             || !self.initial_time.is_finite()
@@ -267,7 +279,7 @@ impl Stream {
                 return Err(format!("step {n}: an observation is not finite"));
             }
         }
-        self.truth.as_ref().map_or(Ok(()), |t| self.check_truth(t))
+        Ok(())
     }
 
     fn check_truth(&self, truth: &GroundTruth) -> Result<(), String> {

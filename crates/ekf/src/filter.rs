@@ -154,7 +154,7 @@ impl Filter {
     fn new(stream: &Stream) -> Result<Self, SetupError> {
         let motion = stream.motion.model()?;
         let sensor = stream.sensor.model()?;
-        stream.validate()?;
+        stream.validate_inputs()?;
         let pose = stream.initial_pose;
         let capacity = POSE + 2 * INITIAL_LANDMARK_CAPACITY;
         let mut storage = DMatrix::zeros(capacity, capacity);

@@ -4,7 +4,7 @@ mod common;
 
 use common::{World, position_rmse};
 use diptych_core::{Association, Exclusion, Gates};
-use diptych_core::{Observation, OnlineEstimator, Step, Stream};
+use diptych_core::{Observation, OnlineEstimator, SetupError, Step, Stream};
 use diptych_ekf::{EkfConfig, EkfSlam};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::Control;
@@ -293,7 +293,7 @@ fn bad_input_gives_typed_errors() {
     assert!(ekf.step(&not_finite).is_err());
     let mut bad_sensor = stream.clone();
     bad_sensor.sensor.covariance[(0, 0)] = -1.0;
-    ekf.reset(&bad_sensor).expect("reset");
+    assert!(matches!(ekf.reset(&bad_sensor), Err(SetupError::Noise(_))));
     assert!(ekf.step(&stream.steps[0]).is_err());
     assert_eq!(ekf.estimate().trajectory.len(), 0);
     ekf.reset(&stream).expect("reset");

@@ -124,7 +124,7 @@ impl FastSlam {
     pub fn from_stream(config: FastSlamConfig, stream: &Stream) -> Result<Self, SetupError> {
         let motion = stream.motion.model()?;
         let measurement = stream.sensor.model()?;
-        stream.validate()?;
+        stream.validate_inputs()?;
         Self::with_models(
             config,
             motion,
@@ -468,7 +468,7 @@ impl OnlineEstimator for FastSlam {
         self.ready = false;
         self.motion = stream.motion.model()?;
         self.measurement = stream.sensor.model()?;
-        stream.validate()?;
+        stream.validate_inputs()?;
         self.sensor = stream.sensor;
         self.restart(stream.initial_pose);
         self.ready = true;

@@ -227,7 +227,7 @@ impl Isam2Estimator {
         association.validate()?;
         let motion = stream.motion.model()?;
         let sensing = stream.sensor.model()?;
-        stream.validate()?;
+        stream.validate_inputs()?;
         let start = Value::Pose2(stream.initial_pose);
         let initialisation = |e: Isam2Error| SetupError::Initialisation(e.to_string());
         match stream_graph::pose_zero_prior(stream) {
