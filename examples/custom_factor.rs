@@ -3,7 +3,6 @@
 //!
 //! Run with `cargo run --example custom_factor`.
 
-use diptych::core::{Value, VarId};
 use diptych::geometry::Se2;
 use diptych::models::{Gaussian, wrap_angle};
 use diptych::smoother::factors::{Between, PosePrior};
@@ -36,8 +35,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for i in 0..5u64 {
         values.insert(
             X(i),
-            Value::Pose2(Se2::new(i as f64 * 1.1, 0.2 * i as f64, 0.1 * i as f64)),
-        );
+            Se2::new(i as f64 * 1.1, 0.2 * i as f64, 0.1 * i as f64),
+        )?;
     }
     let mut problem = Problem::new(values);
     let odometry_noise = Gaussian::from_sigmas([0.05, 0.05, 0.02])?;
@@ -69,7 +68,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         report.initial_cost, report.final_cost, report.iterations
     );
     for i in 0..5u64 {
-        if let Some(p) = problem.values().pose2(VarId::Pose(i)) {
+        if let Some(p) = problem.values().get::<Se2, 3>(X(i)) {
             println!("x{i}: ({:.4}, {:.4}, {:.4})", p.x(), p.y(), p.theta());
         }
     }

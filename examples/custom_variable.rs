@@ -4,13 +4,12 @@
 //!
 //! Run with `cargo run --release --example custom_variable`.
 
-use diptych::core::Value;
 use diptych::geometry::{LieGroup, Se2, So2};
 use diptych::models::{Gaussian, wrap_angle};
 use diptych::smoother::factors::{Between, PosePrior};
 use diptych::smoother::{
-    BinaryFactor, BinaryResidual, Gauge, Key, Problem, SolverOptions, Symbol, UnaryFactor, Values,
-    Variable, X, marginal_covariances_of, optimize,
+    BinaryFactor, BinaryResidual, Key, Problem, SolverOptions, UnaryFactor, Values, Variable, X,
+    marginal_covariances, optimize,
 };
 use nalgebra::{Matrix1, Matrix1x3, Vector1};
 
@@ -58,7 +57,7 @@ fn error(k: usize, scale: f64) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let true_offset = 0.15;
-    let offset_key = Symbol::new('c', 0);
+    let offset_key = Key::new('c', 0);
     // Four sides of five one-metre steps, turning left at each corner.
     let steps: Vec<Se2> = (0..20)
         .map(|k| {
@@ -84,12 +83,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let mut values = Values::new();
     let mut guess = Se2::identity();
-    values.insert(X(0), Value::Pose2(guess));
+    values.insert(X(0), guess)?;
     for (k, z) in odometry.iter().enumerate() {
         guess = guess.compose(z);
-        values.insert(X(k as u64 + 1), Value::Pose2(guess));
+        values.insert(X(k as u64 + 1), guess)?;
     }
-    values.insert_variable(offset_key, HeadingOffset(So2::from_angle(0.0)))?;
+    values.insert(offset_key, HeadingOffset(So2::from_angle(0.0)))?;
 
     let mut problem = Problem::new(values);
     problem.add_factor(Box::new(UnaryFactor::new(
@@ -106,13 +105,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             odometry_noise,
         )))?;
     }
-    // The compass factors name the offset by its symbol, so they take keys.
+    // The compass factors name the offset by its key, as any other variable.
     let compass_noise = Gaussian::from_sigmas([0.02])?;
     for (k, pose) in truth.iter().enumerate() {
         let z = wrap_angle(pose.theta() + true_offset + error(k + 11, 0.02));
-        problem.add_keyed_factor(Box::new(BinaryFactor::new(
-            Key::from(X(k as u64)),
-            Key::from(offset_key),
+        problem.add_factor(Box::new(BinaryFactor::new(
+            X(k as u64),
+            offset_key,
             BiasedCompass { z },
             compass_noise,
         )))?;
@@ -125,17 +124,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let offset = problem
         .values()
-        .variable::<HeadingOffset, 1>(offset_key)
+        .get::<HeadingOffset, 1>(offset_key)
         .ok_or("the offset is missing")?;
-    let key = Key::from(offset_key);
-    let covariance = marginal_covariances_of(&problem, &[key], Gauge::default())?;
+    let covariance = marginal_covariances(&problem, &[offset_key])?;
     println!(
-        "compass offset {key}: {:.4} rad +- {:.4} (true {true_offset:.4})",
+        "compass offset {offset_key}: {:.4} rad +- {:.4} (true {true_offset:.4})",
         offset.0.angle(),
-        covariance[&key][(0, 0)].sqrt()
+        covariance[&offset_key][(0, 0)].sqrt()
     );
     for k in [5u64, 10, 15, 20] {
-        if let Some(p) = problem.values().pose2(X(k)) {
+        if let Some(p) = problem.values().get::<Se2, 3>(X(k)) {
             let t = truth[k as usize];
             println!(
                 "x{k}: ({:.3}, {:.3}, {:.3}), true ({:.3}, {:.3}, {:.3})",

@@ -228,10 +228,10 @@ impl TrackedEstimator for Isam2Estimator {
     /// estimate.
     fn snapshot(&self, _with_particles: bool) -> Snapshot {
         let key = self.latest_pose_key();
-        let pose = match self.isam().estimate_of(key) {
-            Some(diptych_core::Value::Pose2(p)) => p,
-            _ => Se2::identity(),
-        };
+        let pose = self
+            .isam()
+            .estimate_of::<Se2, 3>(key)
+            .unwrap_or_else(Se2::identity);
         let covariance = self.latest_pose_covariance();
         Snapshot {
             pose,

@@ -533,15 +533,19 @@ fn run_batch(
     let values = problem.values();
     let trajectory = (0..=stream.steps.len() as u64)
         .map(|k| {
-            values.pose2(VarId::Pose(k)).ok_or_else(|| {
-                EvalError::Smoother(format!("pose {k} is missing from the solution"))
-            })
+            values
+                .get::<Se2, 3>(VarId::Pose(k))
+                .copied()
+                .ok_or_else(|| {
+                    EvalError::Smoother(format!("pose {k} is missing from the solution"))
+                })
         })
         .collect::<Result<Vec<Se2>, EvalError>>()?;
     let landmarks = values
-        .iter()
+        .to_map()
+        .into_iter()
         .filter_map(|(key, value)| match (key, value) {
-            (VarId::Landmark(id), Value::Point2(p)) => Some((id, *p)),
+            (VarId::Landmark(id), Value::Point2(p)) => Some((id, p)),
             _ => None,
         })
         .collect();
@@ -569,7 +573,7 @@ fn run_batch(
 /// The cost of an estimate in the stream's pose graph (see
 /// [`RunMetrics::graph_cost`]); `None` where the estimate does not fit it.
 fn graph_cost(problem: &mut Problem, outcome: &OnlineOutcome) -> Option<f64> {
-    let present = |key: VarId| problem.values().get(key).is_some();
+    let present = |key: VarId| problem.values().contains(key);
     let poses = (0u64..)
         .zip(&outcome.trajectory)
         .map(|(k, p)| (VarId::Pose(k), Value::Pose2(*p)));

@@ -7,12 +7,10 @@
 //! a [`UnaryFactor`] or [`BinaryFactor`] with its noise gives a
 //! [`GraphFactor`], the object-safe form the graph and the solvers use.
 //!
-//! A factor's keys are [`VarId`]s by default (built-in variables only, the
-//! form iSAM2 and the pose-graph paths take), or [`Key`]s when a variable is
-//! a user type (see [`crate::values`]): `UnaryFactor::new(Key::user('b', 0),
-//! ..)` is a `GraphFactor<Key>`, added with
-//! [`crate::Problem::add_keyed_factor`]. Evaluation reads the typed values
-//! in place, for built-in and user types alike, without allocating.
+//! A factor names its variables by [`Key`], whatever their types (see
+//! [`crate::values`]), and is added with [`crate::Problem::add_factor`] or
+//! passed to [`crate::isam2::Isam2::update`]. Evaluation reads the typed
+//! values in place, for built-in and user types alike, without allocating.
 //!
 //! The cost of a factor is `0.5 * r^T Omega r = 0.5 * |R r|^2` with `R` the
 //! upper-triangular square-root information, or `loss(|R r|)` under a
@@ -20,7 +18,6 @@
 
 use crate::kernel::RobustKernel;
 use crate::values::{Key, Values, Variable};
-use diptych_core::VarId;
 use diptych_models::Gaussian;
 use nalgebra::{SMatrix, SVector};
 
@@ -74,16 +71,15 @@ pub enum EvalError {
     WrongType(usize),
 }
 
-/// The object-safe factor the graph stores, over keys of type `K`
-/// ([`VarId`] for built-in variables only, [`Key`] for any).
+/// The object-safe factor the graph stores.
 ///
 /// Buffers are laid out as follows: the whitened residual has
 /// [`GraphFactor::residual_dim`] entries; the whitened Jacobian is
 /// column-major with `residual_dim` rows and one block of columns per key,
 /// in key order, each as wide as the key's tangent dimension.
-pub trait GraphFactor<K = VarId>: Send + Sync + std::fmt::Debug {
+pub trait GraphFactor: Send + Sync + std::fmt::Debug {
     /// The variables this factor depends on.
-    fn keys(&self) -> &[K];
+    fn keys(&self) -> &[Key];
     /// Tangent dimension expected for each key, in key order.
     fn key_dims(&self) -> &[usize];
     /// Number of residual components.
@@ -132,22 +128,14 @@ fn typed<'v, const D: usize, V: Variable<D>>(
     slots
         .get(position)
         .filter(|&&slot| slot < values.len())
-        .and_then(|&slot| values.entry(slot).typed::<D, V>())
+        .and_then(|&slot| values.stored(slot).typed::<D, V>())
         .ok_or(EvalError::WrongType(position))
 }
 
-/// What a factor's keys may be: [`VarId`] or [`Key`].
-pub trait FactorKey: Copy + std::fmt::Debug + Send + Sync + 'static + Into<Key> {}
-
-impl FactorKey for VarId {}
-
-impl FactorKey for Key {}
-
-/// A [`UnaryResidual`] on one key (a [`VarId`], or a [`Key`] for a user
-/// variable) with its noise and optional kernel.
+/// A [`UnaryResidual`] on one variable with its noise and optional kernel.
 #[derive(Debug, Clone)]
-pub struct UnaryFactor<T, const D: usize, const R: usize, K = VarId> {
-    key: [K; 1],
+pub struct UnaryFactor<T, const D: usize, const R: usize> {
+    key: [Key; 1],
     residual: T,
     /// The noise's upper-triangular square-root information `R`; the
     /// factor keeps only what whitening needs (not the whole [`Gaussian`]).
@@ -155,11 +143,11 @@ pub struct UnaryFactor<T, const D: usize, const R: usize, K = VarId> {
     kernel: Option<RobustKernel>,
 }
 
-impl<T: UnaryResidual<D, R>, const D: usize, const R: usize, K: FactorKey> UnaryFactor<T, D, R, K> {
+impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> UnaryFactor<T, D, R> {
     /// A factor on `key`.
-    pub fn new(key: K, residual: T, noise: Gaussian<R>) -> Self {
+    pub fn new(key: impl Into<Key>, residual: T, noise: Gaussian<R>) -> Self {
         Self {
-            key: [key],
+            key: [key.into()],
             residual,
             sqrt_information: *noise.sqrt_information(),
             kernel: None,
@@ -186,10 +174,8 @@ impl<T: UnaryResidual<D, R>, const D: usize, const R: usize, K: FactorKey> Unary
     }
 }
 
-impl<T: UnaryResidual<D, R>, const D: usize, const R: usize, K: FactorKey> GraphFactor<K>
-    for UnaryFactor<T, D, R, K>
-{
-    fn keys(&self) -> &[K] {
+impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> GraphFactor for UnaryFactor<T, D, R> {
+    fn keys(&self) -> &[Key] {
         &self.key
     }
     fn key_dims(&self) -> &[usize] {
@@ -226,11 +212,10 @@ impl<T: UnaryResidual<D, R>, const D: usize, const R: usize, K: FactorKey> Graph
     }
 }
 
-/// A [`BinaryResidual`] on two keys (both [`VarId`]s, or both [`Key`]s when
-/// a variable is a user type) with its noise and optional kernel.
+/// A [`BinaryResidual`] on two variables with its noise and optional kernel.
 #[derive(Debug, Clone)]
-pub struct BinaryFactor<T, const DA: usize, const DB: usize, const R: usize, K = VarId> {
-    keys: [K; 2],
+pub struct BinaryFactor<T, const DA: usize, const DB: usize, const R: usize> {
+    keys: [Key; 2],
     residual: T,
     /// The noise's upper-triangular square-root information `R`; the
     /// factor keeps only what whitening needs (not the whole [`Gaussian`]).
@@ -238,13 +223,13 @@ pub struct BinaryFactor<T, const DA: usize, const DB: usize, const R: usize, K =
     kernel: Option<RobustKernel>,
 }
 
-impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: usize, K: FactorKey>
-    BinaryFactor<T, DA, DB, R, K>
+impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: usize>
+    BinaryFactor<T, DA, DB, R>
 {
     /// A factor on `(a, b)`.
-    pub fn new(a: K, b: K, residual: T, noise: Gaussian<R>) -> Self {
+    pub fn new(a: impl Into<Key>, b: impl Into<Key>, residual: T, noise: Gaussian<R>) -> Self {
         Self {
-            keys: [a, b],
+            keys: [a.into(), b.into()],
             residual,
             sqrt_information: *noise.sqrt_information(),
             kernel: None,
@@ -271,10 +256,10 @@ impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: us
     }
 }
 
-impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: usize, K: FactorKey>
-    GraphFactor<K> for BinaryFactor<T, DA, DB, R, K>
+impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: usize> GraphFactor
+    for BinaryFactor<T, DA, DB, R>
 {
-    fn keys(&self) -> &[K] {
+    fn keys(&self) -> &[Key] {
         &self.keys
     }
     fn key_dims(&self) -> &[usize] {

@@ -27,7 +27,7 @@
 use crate::error::SmootherError;
 use crate::problem::Problem;
 use crate::values::Values;
-use diptych_core::{FactorKind, PoseGraph, Value, VarId};
+use diptych_core::{FactorKind, PoseGraph, VarId};
 use diptych_geometry::{LieGroup, Se2, Se3, So2, So3};
 use diptych_models::wrap_angle;
 use faer::sparse::{SparseColMat, Triplet};
@@ -340,8 +340,8 @@ fn chordal2(
 ) -> Result<(), SmootherError> {
     let poses = pose_index(graph, edges)?;
     let index: HashMap<VarId, usize> = poses.iter().enumerate().map(|(i, p)| (*p, i)).collect();
-    let anchor = match values.get(poses[0]) {
-        Some(Value::Pose2(p)) => *p,
+    let anchor = match values.get::<Se2, 3>(poses[0]) {
+        Some(p) => *p,
         _ => {
             return Err(SmootherError::Initialisation(format!(
                 "{:?} is not an SE2 pose",
@@ -428,10 +428,7 @@ fn chordal2(
     let t = positions.solve()?;
     for (k, &pose) in poses.iter().enumerate().skip(1) {
         let p = Vector2::new(t[(2 * (k - 1), 0)], t[(2 * (k - 1) + 1, 0)]);
-        values.insert(
-            pose,
-            Value::Pose2(Se2::new(p.x, p.y, wrap_angle(heading(k)))),
-        );
+        values.insert(pose, Se2::new(p.x, p.y, wrap_angle(heading(k))))?;
     }
     Ok(())
 }
@@ -443,8 +440,8 @@ fn chordal3(
 ) -> Result<(), SmootherError> {
     let poses = pose_index(graph, edges)?;
     let index: HashMap<VarId, usize> = poses.iter().enumerate().map(|(i, p)| (*p, i)).collect();
-    let anchor = match values.get(poses[0]) {
-        Some(Value::Pose3(p)) => *p,
+    let anchor = match values.get::<Se3, 6>(poses[0]) {
+        Some(p) => *p,
         _ => {
             return Err(SmootherError::Initialisation(format!(
                 "{:?} is not an SE3 pose",
@@ -515,7 +512,7 @@ fn chordal3(
             t[(3 * (k - 1) + 1, 0)],
             t[(3 * (k - 1) + 2, 0)],
         );
-        values.insert(pose, Value::Pose3(Se3::from_parts(rotation_of[k], p)));
+        values.insert(pose, Se3::from_parts(rotation_of[k], p))?;
     }
     Ok(())
 }

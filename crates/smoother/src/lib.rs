@@ -1,8 +1,9 @@
 //! diptych-smoother: the batch factor-graph smoother.
 //!
-//! A [`Problem`] holds [`Values`] (SE2, SE3, Point2, Point3 variables,
-//! updated by right retraction `x * Exp(delta)`, and variables of any type
-//! implementing [`Variable`], keyed by a [`Symbol`]) and factors (residual,
+//! A [`Problem`] holds [`Values`] (variables of any type implementing
+//! [`Variable`]: the built-in SE2, SE3, Point2 and Point3, updated by right
+//! retraction `x * Exp(delta)`, or a user type; each named by a [`Key`])
+//! and factors (residual,
 //! Gaussian noise model and optional [`RobustKernel`], kept separate).
 //! [`optimize`] runs Gauss-Newton, Levenberg-Marquardt or Powell's Dogleg on
 //! faer's sparse Cholesky (or LDLT) of the normal equations with a block
@@ -32,17 +33,15 @@ mod system;
 pub mod values;
 
 pub use error::{FactorRef, SmootherError};
-pub use factor::{
-    BinaryFactor, BinaryResidual, FactorKey, GraphFactor, UnaryFactor, UnaryResidual,
-};
+pub use factor::{BinaryFactor, BinaryResidual, GraphFactor, UnaryFactor, UnaryResidual};
 pub use init::{InitChoice, InitStrategy, initialise};
 pub use kernel::RobustKernel;
 pub use linear::{LeastSquaresSolver, LinearSolver, LinearSolverKind, SolverBackend, SparseQr};
-pub use marginals::{marginal_covariances, marginal_covariances_of};
-pub use problem::{Problem, ProblemFactor};
+pub use marginals::marginal_covariances;
+pub use problem::Problem;
 pub use solver::{
     DoglegParams, IterationRecord, LevenbergMarquardtParams, Method, SolveReport, SolverOptions,
     StoppingCriteria, Termination, Timings, optimize, optimize_with_observer,
 };
 pub use system::{Gauge, LinearSystem};
-pub use values::{Key, L, Symbol, Values, Variable, X};
+pub use values::{Key, L, Values, Variable, X};

@@ -4,8 +4,8 @@
 use crate::error::{FactorRef, SmootherError};
 use crate::factor::{EvalError, GraphFactor};
 use crate::kernel::RobustKernel;
-use crate::values::{Entry, Key, Values, is_finite};
-use diptych_core::{FactorKind, PoseGraph, Value};
+use crate::values::{Key, Stored, Values, Variable};
+use diptych_core::{FactorKind, PoseGraph};
 use diptych_models::NoiseError;
 
 /// Values, factors and the set of variables held fixed.
@@ -17,111 +17,30 @@ use diptych_models::NoiseError;
 #[derive(Debug, Default)]
 pub struct Problem {
     pub(crate) values: Values,
-    pub(crate) factors: Vec<ProblemFactor>,
+    pub(crate) factors: Vec<Box<dyn GraphFactor>>,
     pub(crate) slots: Vec<Vec<usize>>,
     pub(crate) lines: Vec<Option<usize>>,
     pub(crate) fixed: Vec<bool>,
+    /// The gauge anchors of the last solve, until the structure changes
+    /// (see [`crate::marginals`]).
+    pub(crate) anchored: Option<Vec<Key>>,
 }
 
-/// A factor as a [`Problem`] holds it: over built-in variables only (added
-/// by [`Problem::add_factor`], or read from a pose graph), or over any
-/// [`Key`]s (added by [`Problem::add_keyed_factor`]).
-#[derive(Debug)]
-pub enum ProblemFactor {
-    /// A factor over [`diptych_core::VarId`]s.
-    Builtin(Box<dyn GraphFactor>),
-    /// A factor over [`Key`]s.
-    Keyed(Box<dyn GraphFactor<Key>>),
-}
-
-impl ProblemFactor {
-    /// Number of variables.
-    pub fn num_keys(&self) -> usize {
-        match self {
-            Self::Builtin(f) => f.keys().len(),
-            Self::Keyed(f) => f.keys().len(),
-        }
-    }
-    /// The key at `position` (in [`ProblemFactor::key_dims`] order).
-    pub fn key(&self, position: usize) -> Option<Key> {
-        match self {
-            Self::Builtin(f) => f.keys().get(position).map(|&k| Key::Var(k)),
-            Self::Keyed(f) => f.keys().get(position).copied(),
-        }
-    }
-    /// Every key, in order.
-    pub fn keys(&self) -> Vec<Key> {
-        (0..self.num_keys()).filter_map(|i| self.key(i)).collect()
-    }
-    /// See [`GraphFactor::key_dims`].
-    pub fn key_dims(&self) -> &[usize] {
-        match self {
-            Self::Builtin(f) => f.key_dims(),
-            Self::Keyed(f) => f.key_dims(),
-        }
-    }
-    /// See [`GraphFactor::residual_dim`].
-    pub fn residual_dim(&self) -> usize {
-        match self {
-            Self::Builtin(f) => f.residual_dim(),
-            Self::Keyed(f) => f.residual_dim(),
-        }
-    }
-    /// See [`GraphFactor::kernel`].
-    pub fn kernel(&self) -> Option<&RobustKernel> {
-        match self {
-            Self::Builtin(f) => f.kernel(),
-            Self::Keyed(f) => f.kernel(),
-        }
-    }
-    /// See [`GraphFactor::is_absolute`].
-    pub fn is_absolute(&self) -> bool {
-        match self {
-            Self::Builtin(f) => f.is_absolute(),
-            Self::Keyed(f) => f.is_absolute(),
-        }
-    }
-    /// See [`GraphFactor::whitened_residual`].
-    pub fn whitened_residual(
-        &self,
-        values: &Values,
-        slots: &[usize],
-        residual: &mut [f64],
-    ) -> Result<(), EvalError> {
-        match self {
-            Self::Builtin(f) => f.whitened_residual(values, slots, residual),
-            Self::Keyed(f) => f.whitened_residual(values, slots, residual),
-        }
-    }
-    /// See [`GraphFactor::linearize`].
-    pub fn linearize(
-        &self,
-        values: &Values,
-        slots: &[usize],
-        residual: &mut [f64],
-        jacobian: &mut [f64],
-    ) -> Result<(), EvalError> {
-        match self {
-            Self::Builtin(f) => f.linearize(values, slots, residual, jacobian),
-            Self::Keyed(f) => f.linearize(values, slots, residual, jacobian),
-        }
-    }
-    /// See [`GraphFactor::cost_from_whitened`].
-    pub fn cost_from_whitened(&self, whitened: &[f64]) -> f64 {
-        match self {
-            Self::Builtin(f) => f.cost_from_whitened(whitened),
-            Self::Keyed(f) => f.cost_from_whitened(whitened),
-        }
-    }
-    /// The error of an evaluation that found the variable at `position` of
-    /// the wrong type.
-    pub(crate) fn wrong_type(&self, origin: FactorRef, position: usize) -> SmootherError {
-        match self.key(position) {
-            Some(key) => SmootherError::type_mismatch(origin, key),
-            None => SmootherError::Linear(format!(
-                "{origin} reports a wrong type at key position {position}, which it does not have"
-            )),
-        }
+/// The error of an evaluation of `factor` that found the variable at
+/// `position` of the wrong type.
+pub(crate) fn wrong_type(
+    factor: &dyn GraphFactor,
+    origin: FactorRef,
+    position: usize,
+) -> SmootherError {
+    match factor.keys().get(position) {
+        Some(&var) => SmootherError::TypeMismatch {
+            factor: origin,
+            var,
+        },
+        None => SmootherError::Linear(format!(
+            "{origin} reports a wrong type at key position {position}, which it does not have"
+        )),
     }
 }
 
@@ -132,12 +51,8 @@ fn matrix_finite<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C
 /// Whether every number of a measurement (not its information) is finite.
 fn measurement_finite(kind: &FactorKind) -> bool {
     match kind {
-        FactorKind::Between2 { z, .. } | FactorKind::Prior2 { z, .. } => {
-            is_finite(&Value::Pose2(*z))
-        }
-        FactorKind::Between3 { z, .. } | FactorKind::Prior3 { z, .. } => {
-            is_finite(&Value::Pose3(*z))
-        }
+        FactorKind::Between2 { z, .. } | FactorKind::Prior2 { z, .. } => z.all_finite(),
+        FactorKind::Between3 { z, .. } | FactorKind::Prior3 { z, .. } => z.all_finite(),
         FactorKind::Position2 { z, .. } => matrix_finite(z),
         FactorKind::Position3 { z, .. } => matrix_finite(z),
         FactorKind::RangeBearing2 { range, bearing, .. } => {
@@ -169,8 +84,8 @@ impl Problem {
         kernel: Option<RobustKernel>,
     ) -> Result<Self, SmootherError> {
         for (&var, value) in &graph.values {
-            if !is_finite(value) {
-                return Err(SmootherError::NonFiniteValue { var });
+            if !Stored::Builtin(*value).all_finite() {
+                return Err(SmootherError::NonFiniteValue { var: var.into() });
             }
         }
         let mut problem = Self::new(graph.values.iter().map(|(k, v)| (*k, *v)).collect());
@@ -192,7 +107,7 @@ impl Problem {
                 },
                 _ => SmootherError::BadInformation { factor: origin },
             })?;
-            problem.push_factor(ProblemFactor::Builtin(factor), f.line)?;
+            problem.push_factor(factor, f.line)?;
         }
         for &var in &graph.fixed {
             problem.fix(var)?;
@@ -200,25 +115,49 @@ impl Problem {
         Ok(problem)
     }
 
-    /// Adds a factor on built-in variables; returns its index. Fails if a
-    /// key has no value, has a value of another type, or appears twice.
+    /// Adds a factor; returns its index. Fails if a key has no value, has
+    /// a value of another type, or appears twice.
     pub fn add_factor(&mut self, factor: Box<dyn GraphFactor>) -> Result<usize, SmootherError> {
-        self.push_factor(ProblemFactor::Builtin(factor), None)
+        self.push_factor(factor, None)
     }
 
-    /// Adds a factor whose keys may name user variables (see
-    /// [`crate::values`]); returns its index. Fails as
-    /// [`Problem::add_factor`] does.
-    pub fn add_keyed_factor(
-        &mut self,
-        factor: Box<dyn GraphFactor<Key>>,
-    ) -> Result<usize, SmootherError> {
-        self.push_factor(ProblemFactor::Keyed(factor), None)
+    /// Adds the variables of `values` (of any types) after the problem
+    /// was created, in their slot order; factors on them may then be
+    /// added. Fails, leaving the problem unchanged, if a key already has a
+    /// value or a value is not finite.
+    ///
+    /// ```
+    /// use diptych_smoother::{Problem, Values, X};
+    /// use diptych_geometry::{LieGroup, Se2};
+    ///
+    /// let mut problem = Problem::new(Values::new());
+    /// let mut more = Values::new();
+    /// more.insert(X(0), Se2::identity())?;
+    /// problem.add_variables(&more)?;
+    /// assert_eq!(problem.num_variables(), 1);
+    /// assert!(problem.add_variables(&more).is_err()); // x0 exists
+    /// # Ok::<(), diptych_smoother::SmootherError>(())
+    /// ```
+    pub fn add_variables(&mut self, values: &Values) -> Result<(), SmootherError> {
+        for (slot, var) in values.keys().enumerate() {
+            if self.values.contains(var) {
+                return Err(SmootherError::VariableExists { var });
+            }
+            if !values.stored(slot).all_finite() {
+                return Err(SmootherError::NonFiniteValue { var });
+            }
+        }
+        for (slot, var) in values.keys().enumerate() {
+            self.values.put(var, values.stored(slot).clone());
+            self.fixed.push(false);
+        }
+        self.anchored = None;
+        Ok(())
     }
 
     fn push_factor(
         &mut self,
-        factor: ProblemFactor,
+        factor: Box<dyn GraphFactor>,
         line: Option<usize>,
     ) -> Result<usize, SmootherError> {
         let origin = FactorRef {
@@ -226,17 +165,33 @@ impl Problem {
             line,
         };
         let keys = factor.keys();
+        if keys.len() != factor.key_dims().len() {
+            return Err(SmootherError::Linear(format!(
+                "{origin} has {} keys but {} key dimensions",
+                keys.len(),
+                factor.key_dims().len()
+            )));
+        }
         let mut slots = Vec::with_capacity(keys.len());
-        for (i, &key) in keys.iter().enumerate() {
+        for (i, &var) in keys.iter().enumerate() {
             let slot = self
                 .values
-                .slot_of(key)
-                .ok_or(SmootherError::missing(origin, key))?;
+                .slot(var)
+                .ok_or(SmootherError::MissingVariable {
+                    factor: origin,
+                    var,
+                })?;
             if slots.contains(&slot) {
-                return Err(SmootherError::repeated(origin, key));
+                return Err(SmootherError::RepeatedVariable {
+                    factor: origin,
+                    var,
+                });
             }
             if self.values.dim_at(slot) != factor.key_dims().get(i).copied() {
-                return Err(SmootherError::type_mismatch(origin, key));
+                return Err(SmootherError::TypeMismatch {
+                    factor: origin,
+                    var,
+                });
             }
             slots.push(slot);
         }
@@ -244,28 +199,30 @@ impl Problem {
         if let Err(EvalError::WrongType(i)) =
             factor.whitened_residual(&self.values, &slots, &mut residual)
         {
-            return Err(factor.wrong_type(origin, i));
+            return Err(wrong_type(factor.as_ref(), origin, i));
         }
         self.factors.push(factor);
+        self.anchored = None;
         self.slots.push(slots);
         self.lines.push(line);
         Ok(origin.index)
     }
 
-    /// Holds `key` (a [`diptych_core::VarId`] or a [`Key`]) at its current value.
+    /// Holds `key` at its current value.
     pub fn fix(&mut self, key: impl Into<Key>) -> Result<(), SmootherError> {
         let key = key.into();
         let slot = self
             .values
-            .slot_of(key)
-            .ok_or(SmootherError::unknown(key))?;
+            .slot(key)
+            .ok_or(SmootherError::UnknownVariable(key))?;
         self.fixed[slot] = true;
+        self.anchored = None;
         Ok(())
     }
 
     /// Whether `key` is held fixed.
     pub fn is_fixed(&self, key: impl Into<Key>) -> bool {
-        self.values.slot_of(key).is_some_and(|s| self.fixed[s])
+        self.values.slot(key).is_some_and(|s| self.fixed[s])
     }
 
     /// The current values.
@@ -273,35 +230,32 @@ impl Problem {
         &self.values
     }
 
-    /// Replaces the values of the variables present in `values`, built-in
-    /// and user (others keep theirs). On error nothing changes.
+    /// Replaces the values of the variables present in `values` (others
+    /// keep theirs). On error nothing changes.
     pub fn set_values(&mut self, values: &Values) -> Result<(), SmootherError> {
         let mut moves = Vec::with_capacity(values.len());
         for (from, key) in values.keys().enumerate() {
             let slot = self
                 .values
-                .slot_of(key)
-                .ok_or(SmootherError::unknown(key))?;
-            let (new, old) = (values.entry(from), self.values.entry(slot));
-            if !new.same_type(&old) {
+                .slot(key)
+                .ok_or(SmootherError::UnknownVariable(key))?;
+            let (new, old) = (values.stored(from), self.values.stored(slot));
+            if !new.same_type(old) {
                 return Err(SmootherError::Initialisation(format!("{key} changes type")));
             }
             if !new.all_finite() {
-                return Err(SmootherError::non_finite_value(key));
+                return Err(SmootherError::NonFiniteValue { var: key });
             }
             moves.push((slot, from));
         }
         for (slot, from) in moves {
-            match values.entry(from) {
-                Entry::Builtin(v) => self.values.set_at(slot, *v),
-                Entry::User(u) => self.values.set_user_at(slot, u),
-            }
+            self.values.set_stored(slot, values.stored(from).clone());
         }
         Ok(())
     }
 
     /// The factors, in insertion order.
-    pub fn factors(&self) -> &[ProblemFactor] {
+    pub fn factors(&self) -> &[Box<dyn GraphFactor>] {
         &self.factors
     }
 
@@ -339,7 +293,9 @@ impl Problem {
             };
             factor
                 .whitened_residual(values, &self.slots[i], buf)
-                .map_err(|EvalError::WrongType(k)| factor.wrong_type(self.factor_ref(i), k))?;
+                .map_err(|EvalError::WrongType(k)| {
+                    wrong_type(factor.as_ref(), self.factor_ref(i), k)
+                })?;
             let c = factor.cost_from_whitened(buf);
             if !c.is_finite() {
                 return Err(SmootherError::NonFiniteFactor {

@@ -17,8 +17,7 @@ use crate::error::SmootherError;
 use crate::linear::{FactorizationError, LinearSolverKind};
 use crate::problem::Problem;
 use crate::system::{Gauge, System};
-use crate::values::Values;
-use diptych_core::VarId;
+use crate::values::{Key, Values};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -234,7 +233,7 @@ pub struct SolveReport {
     /// Why the solve stopped.
     pub termination: Termination,
     /// Variables held fixed to remove gauge freedoms.
-    pub anchored: Vec<VarId>,
+    pub anchored: Vec<Key>,
     /// One record per iteration.
     pub records: Vec<IterationRecord>,
     /// Time spent.
@@ -294,6 +293,7 @@ pub fn optimize_with_observer(
     let mut timings = run.timings;
     timings.total_s = start.elapsed().as_secs_f64();
     let records = run.records;
+    problem.anchored = Some(system.anchors.clone());
     Ok(SolveReport {
         solver: options.method.name().to_string(),
         variables: problem.num_variables(),
@@ -369,7 +369,7 @@ impl Run<'_, '_> {
                 if vars.is_empty() {
                     vars = self.system.variables_at(self.problem, column);
                 }
-                SmootherError::rank_deficient(vars)
+                SmootherError::RankDeficient { vars }
             }
             FactorizationError::Other(m) => SmootherError::Linear(m),
         }

@@ -11,7 +11,6 @@ use crate::linear::{
 };
 use crate::problem::Problem;
 use crate::values::{Key, Values};
-use diptych_core::VarId;
 use faer::sparse::SparseColMatRef;
 
 /// What to do about parts of the graph that no absolute factor (prior)
@@ -23,7 +22,7 @@ pub enum Gauge {
     /// adds no term to the cost. A part made of user variables only is
     /// never anchored (the smoother does not know their gauge): a free
     /// direction there is left to the solver, and Gauss-Newton reports it
-    /// as [`SmootherError::RankDeficientKeys`].
+    /// as [`SmootherError::RankDeficient`].
     #[default]
     AnchorFirstPose,
     /// Report [`SmootherError::GaugeFreedom`] (for parts with a built-in
@@ -45,7 +44,7 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
 pub(crate) fn resolve_gauge(
     problem: &Problem,
     gauge: Gauge,
-) -> Result<(Vec<bool>, Vec<VarId>), SmootherError> {
+) -> Result<(Vec<bool>, Vec<Key>), SmootherError> {
     let n = problem.values.len();
     let mut used = vec![false; n];
     let mut parent: Vec<usize> = (0..n).collect();
@@ -64,10 +63,10 @@ pub(crate) fn resolve_gauge(
     }
     let free: Vec<Key> = (0..n)
         .filter(|&s| !used[s] && !problem.fixed[s])
-        .filter_map(|s| problem.values.key_of(s))
+        .filter_map(|s| problem.values.key_at(s))
         .collect();
     if !free.is_empty() {
-        return Err(SmootherError::unconstrained(free));
+        return Err(SmootherError::Unconstrained { vars: free });
     }
     let mut anchored_root = vec![false; n];
     for (s, (&abs, &fix)) in absolute.iter().zip(&problem.fixed).enumerate() {
@@ -76,31 +75,21 @@ pub(crate) fn resolve_gauge(
             anchored_root[r] = true;
         }
     }
-    // First pose (or first built-in variable) of every unanchored
-    // component, by key; the built-in variables are the first slots.
+    // The first variable of a built-in type of every unanchored component,
+    // in key order (poses first, see `Key`).
+    let keys: Vec<Key> = problem.values.keys().collect();
     let mut candidate: Vec<Option<usize>> = vec![None; n];
     for s in 0..n {
         let r = find(&mut parent, s);
-        let Some(Key::Var(key)) = problem.values.key_of(s) else {
-            continue;
-        };
-        if anchored_root[r] {
+        if anchored_root[r] || problem.values.stored(s).builtin().is_none() {
             continue;
         }
-        let better = match candidate[r] {
-            None => true,
-            Some(c) => {
-                let ck = problem.values.key_at(c);
-                let rank = |k: VarId| (!matches!(k, VarId::Pose(_)), k);
-                rank(key) < rank(ck)
-            }
-        };
-        if better {
+        if candidate[r].is_none_or(|c| keys[s] < keys[c]) {
             candidate[r] = Some(s);
         }
     }
     let anchors: Vec<usize> = candidate.into_iter().flatten().collect();
-    let mut anchor_keys: Vec<VarId> = anchors.iter().map(|&s| problem.values.key_at(s)).collect();
+    let mut anchor_keys: Vec<Key> = anchors.iter().map(|&s| keys[s]).collect();
     anchor_keys.sort();
     if !anchors.is_empty() && gauge == Gauge::Error {
         return Err(SmootherError::GaugeFreedom { vars: anchor_keys });
@@ -118,7 +107,7 @@ pub(crate) fn resolve_gauge(
 /// The linearisation machinery of one problem structure.
 pub(crate) struct System {
     pub layout: SystemLayout,
-    pub anchors: Vec<VarId>,
+    pub anchors: Vec<Key>,
     /// Scratch for one factor's whitened residual (the largest factor's size).
     residual: Vec<f64>,
     /// Scratch for one factor's whitened Jacobian (the largest factor's size).
@@ -169,8 +158,34 @@ impl System {
         kind: LinearSolverKind,
     ) -> Result<Self, SmootherError> {
         let (fixed, anchors) = resolve_gauge(problem, gauge)?;
+        Self::build(problem, fixed, anchors, kind)
+    }
+
+    /// The system the marginals use: the problem's fixed variables plus the
+    /// anchors of its last solve, or of the default gauge if it has none.
+    pub fn for_marginals(problem: &Problem, kind: LinearSolverKind) -> Result<Self, SmootherError> {
+        let Some(anchors) = &problem.anchored else {
+            return Self::new(problem, Gauge::default(), kind);
+        };
+        let mut fixed = problem.fixed.clone();
+        for &key in anchors {
+            let slot = problem
+                .values
+                .slot(key)
+                .ok_or(SmootherError::UnknownVariable(key))?;
+            fixed[slot] = true;
+        }
+        Self::build(problem, fixed, anchors.clone(), kind)
+    }
+
+    fn build(
+        problem: &Problem,
+        fixed: Vec<bool>,
+        anchors: Vec<Key>,
+        kind: LinearSolverKind,
+    ) -> Result<Self, SmootherError> {
         let dims: Vec<usize> = (0..problem.values.len())
-            .map(|s| problem.values.entry(s).dim())
+            .map(|s| problem.values.stored(s).dim())
             .collect();
         let slot_refs: Vec<&[usize]> = problem.slots.iter().map(|s| s.as_slice()).collect();
         let order = block_amd_order(dims.len(), &fixed, &slot_refs);
@@ -243,7 +258,7 @@ impl System {
     pub fn variables_at(&self, problem: &Problem, column: usize) -> Vec<Key> {
         self.column_var
             .get(column)
-            .and_then(|&s| problem.values.key_of(s))
+            .and_then(|&s| problem.values.key_at(s))
             .into_iter()
             .collect()
     }
@@ -264,7 +279,9 @@ impl System {
             let jac = &mut self.jacobian[..rows * total];
             factor
                 .linearize(values, slots, res, jac)
-                .map_err(|EvalError::WrongType(k)| factor.wrong_type(problem.factor_ref(i), k))?;
+                .map_err(|EvalError::WrongType(k)| {
+                    crate::problem::wrong_type(factor.as_ref(), problem.factor_ref(i), k)
+                })?;
             let e2: f64 = res.iter().map(|v| v * v).sum();
             if !e2.is_finite() || jac.iter().any(|v| !v.is_finite()) {
                 let what = if e2.is_finite() {
@@ -505,7 +522,7 @@ impl LinearSystem {
         self.inner.dim()
     }
     /// Variables held fixed to remove gauge freedoms.
-    pub fn anchors(&self) -> &[VarId] {
+    pub fn anchors(&self) -> &[Key] {
         &self.inner.anchors
     }
     /// Linearises at the problem's current values; returns the cost there.
@@ -557,7 +574,7 @@ impl System {
             let max = eig.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             let min = eig.iter().fold(f64::INFINITY, |m, &v| m.min(v));
             if max == 0.0 || min <= 1e-10 * max {
-                out.extend(problem.values.key_of(slot));
+                out.extend(problem.values.key_at(slot));
             }
         }
         out
@@ -568,7 +585,7 @@ impl System {
 mod tests {
     use super::*;
     use crate::factors::{Between, Between2Factor};
-    use diptych_core::Value;
+    use diptych_core::{Value, VarId};
     use diptych_geometry::Se2;
     use diptych_models::Gaussian;
 

@@ -7,34 +7,38 @@
 //!
 //! # Keys
 //!
-//! The built-in variables (SE2, SE3, Point2, Point3) are keyed by
-//! [`VarId`]: [`X`]`(i)` for pose `i`, [`L`]`(j)` for landmark `j`. Variables
-//! of any other type are keyed by a [`Symbol`], a letter and an index
-//! (`Symbol::new('b', 0)`, written `b0`), which lives in its own key space:
-//! no symbol is equal to a pose or landmark key. [`Key`] is either kind;
-//! factors that touch a user variable name their variables by [`Key`].
+//! Every variable, of a built-in type or not, is named by one [`Key`]: a
+//! letter and an index, as GTSAM's `Symbol` (`Key::new('b', 0)`, written
+//! `b0`). [`X`]`(i)` is the key of pose `i` (`x<i>`) and [`L`]`(j)` that of
+//! landmark `j` (`l<j>`); a pose graph's [`VarId`]s convert into them
+//! (`Key::from(VarId::Pose(3)) == X(3)`), and [`Key::var_id`] converts
+//! back. One key type rather than a pose/landmark enum plus a user kind
+//! keeps one key space: a factor, a value, a marginal and an error name any
+//! variable the same way, and a new variable type needs no new kind of
+//! key. [`VarId`] stays the identity of a variable in a data file; it is
+//! only converted at the edges ([`crate::Problem::from_graph`],
+//! [`Values::to_map`]).
 //!
-//! # Adding a variable type
+//! # Variable types
 //!
-//! Implement [`Variable<D>`] for a `Copy` type: [`Variable::oplus`] is the
-//! right retraction `x (+) delta` (document its tangent order and units),
+//! The built-in types (`Se2`, `Se3`, `Vector2<f64>` and `Vector3<f64>` for
+//! planar and spatial points) and user types alike implement
+//! [`Variable<D>`]; [`Values::insert`] stores any of them and
+//! [`Values::get`] reads it back typed. To add a type, implement
+//! [`Variable<D>`] for a `Copy` type: [`Variable::oplus`] is the right
+//! retraction `x (+) delta` (document its tangent order and units),
 //! [`Variable::all_finite`] says whether every number of the value is
-//! finite. Leave [`Variable::from_value`] at its default: only the built-in
-//! types are views of a [`Value`]. A scalar clock bias in seconds, for
-//! instance, retracts as `b + delta[0]`; a heading offset in SO2 as
-//! `R * Exp(delta[0])`.
-//!
-//! Store a value with [`Values::insert_variable`] under a [`Symbol`], read
-//! it back with [`Values::variable`], and write factors on it with
-//! [`crate::UnaryResidual`] / [`crate::BinaryResidual`] whose `Var` (or `A`,
-//! `B`) is the new type, wrapped in a [`crate::UnaryFactor`] or
-//! [`crate::BinaryFactor`] keyed by [`Key`] and added with
-//! [`crate::Problem::add_keyed_factor`]. The batch solvers, the linear
-//! solvers and [`crate::marginals`] then treat the variable like a built-in
-//! one; its marginal covariance is in the tangent space of `oplus`.
+//! finite. Leave [`Variable::from_value`] and [`Variable::to_value`] at
+//! their defaults: only the built-in types are views of a [`Value`]. A
+//! scalar clock bias in seconds, for instance, retracts as `b + delta[0]`;
+//! a heading offset in SO2 as `R * Exp(delta[0])`. Factors on it are
+//! written as for the built-in types (see [`crate::factor`]); the batch
+//! solvers, iSAM2 and the marginals treat it like a built-in one, and its
+//! marginal covariance is in the tangent space of `oplus`.
 //!
 //! ```
-//! use diptych_smoother::{Symbol, Values, Variable};
+//! use diptych_smoother::{Key, Values, Variable, X};
+//! use diptych_geometry::Se2;
 //! use nalgebra::Vector1;
 //!
 //! /// A receiver's clock bias in seconds; `b (+) d = b + d`.
@@ -51,149 +55,134 @@
 //! }
 //!
 //! let mut values = Values::new();
-//! values.insert_variable(Symbol::new('b', 0), ClockBias(0.01))?;
-//! assert_eq!(
-//!     values.variable::<ClockBias, 1>(Symbol::new('b', 0)),
-//!     Some(&ClockBias(0.01))
-//! );
-//! assert!(values.insert_variable(Symbol::new('b', 1), ClockBias(f64::NAN)).is_err());
+//! values.insert(X(0), Se2::new(1.0, 2.0, 0.5))?;
+//! values.insert(Key::new('b', 0), ClockBias(0.01))?;
+//! assert_eq!(values.get::<ClockBias, 1>(Key::new('b', 0)), Some(&ClockBias(0.01)));
+//! assert_eq!(values.get::<Se2, 3>(X(0)).map(|p| p.x()), Some(1.0));
+//! assert_eq!(values.get::<ClockBias, 1>(X(0)), None); // another type
+//! assert!(values.insert(Key::new('b', 1), ClockBias(f64::NAN)).is_err());
 //! # Ok::<(), diptych_smoother::SmootherError>(())
 //! ```
 //!
-//! The store keeps the built-in variables in slots `0..n` (insertion order)
-//! and the user variables after them (insertion order), so inserting a new
-//! built-in variable moves the slots of the user variables by one. The
-//! [`VarId`]-keyed methods ([`Values::get`], [`Values::iter`],
-//! [`Values::at`], [`Values::key_at`], [`Values::to_map`]) see only the
-//! built-in variables; [`Values::len`] counts every variable.
+//! The store keeps the variables in slots `0..n` in insertion order.
 
+use crate::error::SmootherError;
 use diptych_core::{Value, VarId};
 use diptych_geometry::{LieGroup, Se2, Se3};
 use nalgebra::{SVector, Vector2, Vector3};
 use std::any::Any;
 use std::collections::{BTreeMap, HashMap};
 
-/// The key of robot pose `i`.
-#[allow(non_snake_case)]
-pub fn X(i: u64) -> VarId {
-    VarId::Pose(i)
-}
-
-/// The key of landmark `j`.
-#[allow(non_snake_case)]
-pub fn L(j: u64) -> VarId {
-    VarId::Landmark(j)
-}
-
-/// The key of a user variable: a letter naming its kind and an index, as
-/// GTSAM's `Symbol('b', 0)`; displayed as `b0`.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
-)]
-pub struct Symbol {
+/// A variable's key: a letter naming its kind and an index, as GTSAM's
+/// `Symbol('x', 3)`; displayed (and debug-printed) as `x3`.
+///
+/// Keys order poses (`x`) first, then landmarks (`l`), then the other
+/// letters in alphabetical order, and by index within a letter, so that
+/// maps over keys list a pose graph's variables as maps over [`VarId`] do.
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Key {
     /// The letter.
     pub tag: char,
     /// The index.
     pub index: u64,
 }
 
-impl Symbol {
-    /// The symbol `tag` `index`.
-    pub fn new(tag: char, index: u64) -> Self {
-        Self { tag, index }
-    }
-}
-
-impl std::fmt::Display for Symbol {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}{}", self.tag, self.index)
-    }
-}
-
-/// Any variable's key: a built-in pose or landmark, or a user [`Symbol`].
-///
-/// Displayed as `Pose(3)`, `Landmark(7)` or `b0`. Built-in keys order
-/// before user keys.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
-)]
-pub enum Key {
-    /// A built-in pose or landmark.
-    Var(VarId),
-    /// A user variable.
-    User(Symbol),
-}
+/// The letter of pose keys.
+const POSE: char = 'x';
+/// The letter of landmark keys.
+const LANDMARK: char = 'l';
 
 impl Key {
-    /// The user key `tag` `index`.
-    pub fn user(tag: char, index: u64) -> Self {
-        Self::User(Symbol::new(tag, index))
+    /// The key `tag` `index`.
+    pub const fn new(tag: char, index: u64) -> Self {
+        Self { tag, index }
     }
-    /// The built-in key, if this is one.
-    pub fn var(self) -> Option<VarId> {
-        match self {
-            Self::Var(v) => Some(v),
-            Self::User(_) => None,
+    /// The pose-graph identity of a pose (`x`) or landmark (`l`) key.
+    pub fn var_id(self) -> Option<VarId> {
+        match self.tag {
+            POSE => Some(VarId::Pose(self.index)),
+            LANDMARK => Some(VarId::Landmark(self.index)),
+            _ => None,
         }
+    }
+    /// Whether this is a pose key (`x`).
+    pub fn is_pose(self) -> bool {
+        self.tag == POSE
+    }
+    /// The rank of the letter in the key order.
+    fn rank(self) -> (u8, char) {
+        match self.tag {
+            POSE => (0, self.tag),
+            LANDMARK => (1, self.tag),
+            _ => (2, self.tag),
+        }
+    }
+}
+
+impl Ord for Key {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        (self.rank(), self.index).cmp(&(other.rank(), other.index))
+    }
+}
+
+impl PartialOrd for Key {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
     }
 }
 
 impl From<VarId> for Key {
     fn from(v: VarId) -> Self {
-        Self::Var(v)
-    }
-}
-
-impl From<Symbol> for Key {
-    fn from(s: Symbol) -> Self {
-        Self::User(s)
-    }
-}
-
-impl PartialEq<VarId> for Key {
-    fn eq(&self, other: &VarId) -> bool {
-        *self == Key::Var(*other)
+        match v {
+            VarId::Pose(i) => X(i),
+            VarId::Landmark(j) => L(j),
+        }
     }
 }
 
 impl std::fmt::Display for Key {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Var(v) => write!(f, "{v:?}"),
-            Self::User(s) => write!(f, "{s}"),
-        }
+        write!(f, "{}{}", self.tag, self.index)
     }
 }
 
-/// Tangent dimension of a value: 3 (SE2), 6 (SE3), 2 (Point2), 3 (Point3).
-pub fn tangent_dim(value: &Value) -> usize {
-    match value {
-        Value::Pose2(_) => 3,
-        Value::Pose3(_) => 6,
-        Value::Point2(_) => 2,
-        Value::Point3(_) => 3,
+/// Serialised as its display form, `"x3"`.
+impl serde::Serialize for Key {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(self)
     }
 }
 
-/// Whether every number of a value is finite.
-pub fn is_finite(value: &Value) -> bool {
-    match value {
-        Value::Pose2(p) => p.all_finite(),
-        Value::Pose3(p) => p.all_finite(),
-        Value::Point2(p) => p.all_finite(),
-        Value::Point3(p) => p.all_finite(),
+impl<'de> serde::Deserialize<'de> for Key {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(deserializer)?;
+        let mut chars = text.chars();
+        let tag = chars
+            .next()
+            .ok_or_else(|| serde::de::Error::custom("an empty key"))?;
+        let index = chars.as_str().parse().map_err(|_| {
+            serde::de::Error::custom(format!("key {text:?} is not a letter and an index"))
+        })?;
+        Ok(Self { tag, index })
     }
 }
 
-/// `value (+) delta`: the right retraction; `delta.len()` must equal
-/// [`tangent_dim`] of the value.
-pub fn retract(value: &Value, delta: &[f64]) -> Value {
-    match value {
-        Value::Pose2(p) => Value::Pose2(p.retract(&SVector::<f64, 3>::from_column_slice(delta))),
-        Value::Pose3(p) => Value::Pose3(p.retract(&SVector::<f64, 6>::from_column_slice(delta))),
-        Value::Point2(p) => Value::Point2(p + Vector2::from_column_slice(delta)),
-        Value::Point3(p) => Value::Point3(p + Vector3::from_column_slice(delta)),
+impl std::fmt::Debug for Key {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{self}")
     }
+}
+
+/// The key of robot pose `i`: `x<i>`.
+#[allow(non_snake_case)]
+pub const fn X(i: u64) -> Key {
+    Key::new(POSE, i)
+}
+
+/// The key of landmark `j`: `l<j>`.
+#[allow(non_snake_case)]
+pub const fn L(j: u64) -> Key {
+    Key::new(LANDMARK, j)
 }
 
 /// A variable type: the built-in SE2, SE3, Point2 and Point3, or a user
@@ -211,6 +200,11 @@ pub trait Variable<const D: usize>:
         let _ = value;
         None
     }
+    /// The value as the data enum [`Value`], for the built-in types; user
+    /// types keep the default, `None`.
+    fn to_value(&self) -> Option<Value> {
+        None
+    }
     /// The right retraction `self (+) delta`, `delta` in the type's tangent
     /// space (`x * Exp(delta)` for a Lie group, `x + delta` for a vector).
     fn oplus(&self, delta: &SVector<f64, D>) -> Self;
@@ -224,6 +218,9 @@ impl Variable<3> for Se2 {
             Value::Pose2(p) => Some(p),
             _ => None,
         }
+    }
+    fn to_value(&self) -> Option<Value> {
+        Some(Value::Pose2(*self))
     }
     fn oplus(&self, delta: &SVector<f64, 3>) -> Self {
         self.retract(delta)
@@ -242,6 +239,9 @@ impl Variable<6> for Se3 {
             _ => None,
         }
     }
+    fn to_value(&self) -> Option<Value> {
+        Some(Value::Pose3(*self))
+    }
     fn oplus(&self, delta: &SVector<f64, 6>) -> Self {
         self.retract(delta)
     }
@@ -258,6 +258,9 @@ impl Variable<2> for Vector2<f64> {
             _ => None,
         }
     }
+    fn to_value(&self) -> Option<Value> {
+        Some(Value::Point2(*self))
+    }
     fn oplus(&self, delta: &SVector<f64, 2>) -> Self {
         self + delta
     }
@@ -272,6 +275,9 @@ impl Variable<3> for Vector3<f64> {
             Value::Point3(p) => Some(p),
             _ => None,
         }
+    }
+    fn to_value(&self) -> Option<Value> {
+        Some(Value::Point3(*self))
     }
     fn oplus(&self, delta: &SVector<f64, 3>) -> Self {
         self + delta
@@ -334,60 +340,97 @@ impl PartialEq for Box<dyn AnyVariable> {
     }
 }
 
-/// What a slot holds.
-#[derive(Clone, Copy)]
-pub(crate) enum Entry<'a> {
+/// A stored value: a built-in one as the [`Value`] enum (no allocation,
+/// no virtual call), any other behind [`AnyVariable`].
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum Stored {
     /// A built-in value.
-    Builtin(&'a Value),
+    Builtin(Value),
     /// A user variable.
-    User(&'a dyn AnyVariable),
+    User(Box<dyn AnyVariable>),
 }
 
-impl<'a> Entry<'a> {
+impl Stored {
+    /// The stored form of `value`.
+    pub(crate) fn of<V: Variable<D>, const D: usize>(value: V) -> Self {
+        match value.to_value() {
+            Some(v) => Self::Builtin(v),
+            None => Self::User(Box::new(Erased::<V, D>(value))),
+        }
+    }
     /// Tangent dimension.
     pub(crate) fn dim(&self) -> usize {
         match self {
-            Entry::Builtin(v) => tangent_dim(v),
-            Entry::User(u) => u.dim(),
+            Self::Builtin(Value::Pose2(_)) => 3,
+            Self::Builtin(Value::Pose3(_)) => 6,
+            Self::Builtin(Value::Point2(_)) => 2,
+            Self::Builtin(Value::Point3(_)) => 3,
+            Self::User(u) => u.dim(),
         }
     }
     /// Whether every number is finite.
     pub(crate) fn all_finite(&self) -> bool {
         match self {
-            Entry::Builtin(v) => is_finite(v),
-            Entry::User(u) => u.all_finite(),
+            Self::Builtin(Value::Pose2(p)) => p.all_finite(),
+            Self::Builtin(Value::Pose3(p)) => p.all_finite(),
+            Self::Builtin(Value::Point2(p)) => p.all_finite(),
+            Self::Builtin(Value::Point3(p)) => p.all_finite(),
+            Self::User(u) => u.all_finite(),
         }
     }
-    /// The typed view, if the slot holds a `V`.
-    pub(crate) fn typed<const D: usize, V: Variable<D>>(self) -> Option<&'a V> {
+    /// The typed view, if this holds a `V`.
+    pub(crate) fn typed<const D: usize, V: Variable<D>>(&self) -> Option<&V> {
         match self {
-            Entry::Builtin(v) => V::from_value(v),
-            Entry::User(u) => u.as_any().downcast_ref::<V>(),
+            Self::Builtin(v) => V::from_value(v),
+            Self::User(u) => u.as_any().downcast_ref::<V>(),
+        }
+    }
+    /// The built-in value, if this is one.
+    pub(crate) fn builtin(&self) -> Option<&Value> {
+        match self {
+            Self::Builtin(v) => Some(v),
+            Self::User(_) => None,
         }
     }
     /// Whether both hold the same type.
-    pub(crate) fn same_type(&self, other: &Entry<'_>) -> bool {
+    pub(crate) fn same_type(&self, other: &Stored) -> bool {
         match (self, other) {
-            (Entry::Builtin(a), Entry::Builtin(b)) => {
-                std::mem::discriminant(*a) == std::mem::discriminant(*b)
+            (Self::Builtin(a), Self::Builtin(b)) => {
+                std::mem::discriminant(a) == std::mem::discriminant(b)
             }
-            (Entry::User(a), Entry::User(b)) => a.as_any().type_id() == b.as_any().type_id(),
+            (Self::User(a), Self::User(b)) => a.as_any().type_id() == b.as_any().type_id(),
             _ => false,
         }
     }
+    /// `self = self (+) delta`; `delta.len()` is [`Stored::dim`].
+    pub(crate) fn retract(&mut self, delta: &[f64]) {
+        match self {
+            Self::Builtin(Value::Pose2(p)) => {
+                *p = p.retract(&SVector::<f64, 3>::from_column_slice(delta))
+            }
+            Self::Builtin(Value::Pose3(p)) => {
+                *p = p.retract(&SVector::<f64, 6>::from_column_slice(delta))
+            }
+            Self::Builtin(Value::Point2(p)) => *p += Vector2::from_column_slice(delta),
+            Self::Builtin(Value::Point3(p)) => *p += Vector3::from_column_slice(delta),
+            Self::User(u) => u.oplus_in_place(delta),
+        }
+    }
+    /// `self (+) delta`.
+    pub(crate) fn retracted(&self, delta: &[f64]) -> Self {
+        let mut out = self.clone();
+        out.retract(delta);
+        out
+    }
 }
 
-/// The values of all variables, addressed by key or by slot: the built-in
-/// variables in insertion order, then the user variables in insertion
-/// order (see the [module documentation](self)).
+/// The values of all variables, addressed by [`Key`] or by slot (the
+/// insertion order); see the [module documentation](self).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Values {
-    keys: Vec<VarId>,
-    values: Vec<Value>,
-    slots: HashMap<VarId, usize>,
-    user_keys: Vec<Symbol>,
-    user_values: Vec<Box<dyn AnyVariable>>,
-    user_slots: HashMap<Symbol, usize>,
+    keys: Vec<Key>,
+    stored: Vec<Stored>,
+    slots: HashMap<Key, usize>,
 }
 
 impl Values {
@@ -395,146 +438,125 @@ impl Values {
     pub fn new() -> Self {
         Self::default()
     }
-    /// Inserts or replaces the value of `key`.
-    pub fn insert(&mut self, key: VarId, value: Value) {
-        match self.slots.get(&key) {
-            Some(&slot) => self.values[slot] = value,
-            None => {
-                self.slots.insert(key, self.keys.len());
-                self.keys.push(key);
-                self.values.push(value);
-            }
-        }
-    }
-    /// Inserts or replaces the user variable `key` (of any [`Variable`]
-    /// type, built-in types included). Fails, leaving the store unchanged,
-    /// if a number of `value` is NaN or infinite.
-    pub fn insert_variable<V: Variable<D>, const D: usize>(
+    /// Inserts or replaces the value of `key`, of any [`Variable`] type
+    /// (the built-in `Se2`, `Se3`, `Vector2<f64>`, `Vector3<f64>`, or a
+    /// user type). Fails with [`SmootherError::NonFiniteValue`], leaving
+    /// the store unchanged, if a number of `value` is NaN or infinite.
+    ///
+    /// ```
+    /// use diptych_smoother::{L, Values, X};
+    /// use diptych_geometry::{LieGroup, Se2};
+    /// use nalgebra::Vector2;
+    ///
+    /// let mut values = Values::new();
+    /// values.insert(X(0), Se2::identity())?;
+    /// values.insert(L(4), Vector2::new(3.0, -1.0))?;
+    /// assert_eq!(values.len(), 2);
+    /// assert_eq!(values.get::<Vector2<f64>, 2>(L(4)), Some(&Vector2::new(3.0, -1.0)));
+    /// # Ok::<(), diptych_smoother::SmootherError>(())
+    /// ```
+    pub fn insert<V: Variable<D>, const D: usize>(
         &mut self,
-        key: Symbol,
+        key: impl Into<Key>,
         value: V,
-    ) -> Result<(), crate::SmootherError> {
+    ) -> Result<(), SmootherError> {
         const { assert!(D > 0, "a variable needs a tangent dimension of at least 1") };
+        let key = key.into();
         if !value.all_finite() {
-            return Err(crate::SmootherError::NonFiniteKey {
-                key: Key::User(key),
-            });
+            return Err(SmootherError::NonFiniteValue { var: key });
         }
-        let boxed: Box<dyn AnyVariable> = Box::new(Erased::<V, D>(value));
-        match self.user_slots.get(&key) {
-            Some(&i) => self.user_values[i] = boxed,
-            None => {
-                self.user_slots.insert(key, self.user_keys.len());
-                self.user_keys.push(key);
-                self.user_values.push(boxed);
-            }
-        }
+        self.put(key, Stored::of::<V, D>(value));
         Ok(())
-    }
-    /// The value of `key`.
-    pub fn get(&self, key: VarId) -> Option<&Value> {
-        self.slots.get(&key).map(|&s| &self.values[s])
     }
     /// The value of `key` as a `V`, or `None` if `key` has no value or a
     /// value of another type.
-    pub fn variable<V: Variable<D>, const D: usize>(&self, key: impl Into<Key>) -> Option<&V> {
-        self.slot_of(key)
-            .and_then(|s| self.entry(s).typed::<D, V>())
+    pub fn get<V: Variable<D>, const D: usize>(&self, key: impl Into<Key>) -> Option<&V> {
+        self.slot(key).and_then(|s| self.stored[s].typed::<D, V>())
+    }
+    /// The value of `key` as the data enum [`Value`], if it has a built-in
+    /// type (e.g. to write it to a [`diptych_core::PoseGraph`]).
+    pub fn value(&self, key: impl Into<Key>) -> Option<Value> {
+        self.slot(key)
+            .and_then(|s| self.stored[s].builtin().copied())
     }
     /// The slot of `key`.
-    pub fn slot(&self, key: VarId) -> Option<usize> {
-        self.slots.get(&key).copied()
-    }
-    /// The slot of `key`, built-in or user.
-    pub fn slot_of(&self, key: impl Into<Key>) -> Option<usize> {
-        match key.into() {
-            Key::Var(v) => self.slot(v),
-            Key::User(s) => self.user_slots.get(&s).map(|&i| self.keys.len() + i),
-        }
+    pub fn slot(&self, key: impl Into<Key>) -> Option<usize> {
+        self.slots.get(&key.into()).copied()
     }
     /// Whether `key` has a value.
     pub fn contains(&self, key: impl Into<Key>) -> bool {
-        self.slot_of(key).is_some()
+        self.slot(key).is_some()
     }
-    /// The value in `slot`, which must hold a built-in variable
-    /// (`slot < ` the number of built-in variables).
-    pub fn at(&self, slot: usize) -> &Value {
-        &self.values[slot]
-    }
-    /// The key in `slot`, which must hold a built-in variable.
-    pub fn key_at(&self, slot: usize) -> VarId {
-        self.keys[slot]
-    }
-    /// The key in `slot`, built-in or user; `None` past the end.
-    pub fn key_of(&self, slot: usize) -> Option<Key> {
-        match slot.checked_sub(self.keys.len()) {
-            None => Some(Key::Var(self.keys[slot])),
-            Some(i) => self.user_keys.get(i).map(|&s| Key::User(s)),
-        }
+    /// The key in `slot`; `None` past the end.
+    pub fn key_at(&self, slot: usize) -> Option<Key> {
+        self.keys.get(slot).copied()
     }
     /// The tangent dimension of the variable in `slot`; `None` past the end.
     pub fn dim_at(&self, slot: usize) -> Option<usize> {
-        (slot < self.len()).then(|| self.entry(slot).dim())
+        self.stored.get(slot).map(Stored::dim)
     }
-    /// Number of variables, built-in and user.
+    /// Number of variables.
     pub fn len(&self) -> usize {
-        self.keys.len() + self.user_keys.len()
+        self.keys.len()
     }
     /// Whether the store is empty.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    /// `(key, value)` pairs of the built-in variables in slot order.
-    pub fn iter(&self) -> impl Iterator<Item = (VarId, &Value)> {
-        self.keys.iter().copied().zip(self.values.iter())
-    }
-    /// Every key, built-in and user, in slot order.
+    /// Every key, in slot order.
     pub fn keys(&self) -> impl Iterator<Item = Key> + '_ {
-        (self.keys.iter().copied().map(Key::Var)).chain(self.user_keys.iter().map(|&s| s.into()))
+        self.keys.iter().copied()
     }
-    /// The SE2 pose of `key`, if it is one.
-    pub fn pose2(&self, key: VarId) -> Option<Se2> {
-        self.get(key).and_then(|v| Se2::from_value(v).copied())
-    }
-    /// The SE3 pose of `key`, if it is one.
-    pub fn pose3(&self, key: VarId) -> Option<Se3> {
-        self.get(key).and_then(|v| Se3::from_value(v).copied())
+    /// The variables a pose graph can hold (a pose or landmark key with a
+    /// built-in value) as an ordered map, e.g. to write a
+    /// [`diptych_core::PoseGraph`].
+    pub fn to_map(&self) -> BTreeMap<VarId, Value> {
+        self.keys
+            .iter()
+            .zip(&self.stored)
+            .filter_map(|(k, s)| Some((k.var_id()?, *s.builtin()?)))
+            .collect()
     }
     /// What `slot` holds; `slot` must be below [`Values::len`].
-    pub(crate) fn entry(&self, slot: usize) -> Entry<'_> {
-        match slot.checked_sub(self.keys.len()) {
-            None => Entry::Builtin(&self.values[slot]),
-            Some(i) => Entry::User(self.user_values[i].as_ref()),
-        }
+    pub(crate) fn stored(&self, slot: usize) -> &Stored {
+        &self.stored[slot]
     }
-    /// Replaces the built-in value in `slot`.
-    pub(crate) fn set_at(&mut self, slot: usize, value: Value) {
-        self.values[slot] = value;
-    }
-    /// Replaces the user value in `slot` by a copy of `value`.
-    pub(crate) fn set_user_at(&mut self, slot: usize, value: &dyn AnyVariable) {
-        self.user_values[slot - self.keys.len()] = value.clone_box();
+    /// Replaces what `slot` holds.
+    pub(crate) fn set_stored(&mut self, slot: usize, value: Stored) {
+        self.stored[slot] = value;
     }
     /// Retracts the value in `slot` by `delta`.
     pub(crate) fn retract_at(&mut self, slot: usize, delta: &[f64]) {
-        match slot.checked_sub(self.keys.len()) {
-            None => self.values[slot] = retract(&self.values[slot], delta),
-            Some(i) => self.user_values[i].oplus_in_place(delta),
-        }
+        self.stored[slot].retract(delta);
     }
-    /// The built-in variables as an ordered map, e.g. to write a
-    /// [`diptych_core::PoseGraph`].
-    pub fn to_map(&self) -> BTreeMap<VarId, Value> {
-        self.iter().map(|(k, v)| (k, *v)).collect()
+    /// Inserts or replaces the value of `key` without checks.
+    pub(crate) fn put(&mut self, key: Key, value: Stored) {
+        match self.slots.get(&key) {
+            Some(&slot) => self.stored[slot] = value,
+            None => {
+                self.slots.insert(key, self.keys.len());
+                self.keys.push(key);
+                self.stored.push(value);
+            }
+        }
     }
 }
 
-impl FromIterator<(VarId, Value)> for Values {
-    fn from_iter<T: IntoIterator<Item = (VarId, Value)>>(iter: T) -> Self {
+/// Values from data, e.g. a pose graph's `(VarId, Value)` pairs. Finiteness
+/// is checked by the problem or the iSAM2 update that takes them.
+impl<K: Into<Key>> FromIterator<(K, Value)> for Values {
+    fn from_iter<T: IntoIterator<Item = (K, Value)>>(iter: T) -> Self {
         let mut values = Values::new();
-        for (k, v) in iter {
-            values.insert(k, v);
-        }
+        values.extend(iter);
         values
+    }
+}
+
+/// Inserts or replaces values from data, as [`Values::from_iter`].
+impl<K: Into<Key>> Extend<(K, Value)> for Values {
+    fn extend<T: IntoIterator<Item = (K, Value)>>(&mut self, iter: T) {
+        for (k, v) in iter {
+            self.put(k.into(), Stored::Builtin(v));
+        }
     }
 }

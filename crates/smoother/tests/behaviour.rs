@@ -6,9 +6,9 @@ use common::graph;
 use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::{
-    DoglegParams, Gauge, LevenbergMarquardtParams, Method, Problem, RobustKernel, SmootherError,
-    SolverOptions, StoppingCriteria, X, marginal_covariances, marginals::dense_information,
-    optimize,
+    DoglegParams, Gauge, Key, L, LevenbergMarquardtParams, Method, Problem, RobustKernel,
+    SmootherError, SolverOptions, StoppingCriteria, X, marginal_covariances,
+    marginals::dense_information, optimize,
 };
 use nalgebra::{Matrix3, Vector2};
 use rand::{RngExt, SeedableRng};
@@ -17,8 +17,8 @@ use rand_chacha::ChaCha8Rng;
 fn between(from: u64, to: u64, z: Se2, information: Matrix3<f64>) -> Factor {
     Factor {
         kind: FactorKind::Between2 {
-            from: X(from),
-            to: X(to),
+            from: VarId::Pose(from),
+            to: VarId::Pose(to),
             z,
             information,
         },
@@ -74,11 +74,13 @@ fn grid_walk(rows: usize, cols: usize, seed: u64) -> (PoseGraph, Vec<Se2>) {
         ));
     }
     let mut pose = truth[0];
-    graph.values.insert(X(0), Value::Pose2(pose));
+    graph.values.insert(VarId::Pose(0), Value::Pose2(pose));
     for (k, f) in factors.iter().take(truth.len() - 1).enumerate() {
         if let FactorKind::Between2 { z, .. } = f.kind {
             pose = pose.compose(&z);
-            graph.values.insert(X(k as u64 + 1), Value::Pose2(pose));
+            graph
+                .values
+                .insert(VarId::Pose(k as u64 + 1), Value::Pose2(pose));
         }
     }
     graph.factors = factors;
@@ -87,7 +89,14 @@ fn grid_walk(rows: usize, cols: usize, seed: u64) -> (PoseGraph, Vec<Se2>) {
 
 fn positions(problem: &Problem, n: usize) -> Vec<Vector2<f64>> {
     (0..n as u64)
-        .map(|i| problem.values().pose2(X(i)).expect("pose").translation)
+        .map(|i| {
+            problem
+                .values()
+                .get::<Se2, 3>(X(i))
+                .copied()
+                .expect("pose")
+                .translation
+        })
         .collect()
 }
 
@@ -200,14 +209,13 @@ fn marginals_match_the_dense_inverse() {
     for name in ["pose2example", "tinygrid3d"] {
         let mut problem = Problem::from_graph(&graph(name)).expect("problem");
         optimize(&mut problem, &SolverOptions::default()).expect("solve");
-        let keys: Vec<VarId> = problem
+        let keys: Vec<Key> = problem
             .values()
-            .iter()
-            .map(|(k, _)| k)
+            .keys()
             .filter(|&k| !problem.is_fixed(k) && k != X(0))
             .collect();
-        let marginals = marginal_covariances(&problem, &keys, Gauge::default()).expect("marginals");
-        let (dense, starts) = dense_information(&problem, &keys, Gauge::default()).expect("dense");
+        let marginals = marginal_covariances(&problem, &keys).expect("marginals");
+        let (dense, starts) = dense_information(&problem, &keys).expect("dense");
         let inverse = dense.clone().try_inverse().expect("invertible");
         for (key, start) in keys.iter().zip(starts) {
             let m = &marginals[key];
@@ -223,11 +231,11 @@ fn marginals_match_the_dense_inverse() {
 fn a_variable_nothing_constrains_is_named() {
     let mut g = graph("pose2example");
     g.values
-        .insert(X(77), Value::Pose2(Se2::new(1.0, 2.0, 0.0)));
+        .insert(VarId::Pose(77), Value::Pose2(Se2::new(1.0, 2.0, 0.0)));
     let mut problem = Problem::from_graph(&g).expect("problem");
     let err = optimize(&mut problem, &SolverOptions::default()).expect_err("free variable");
     assert_eq!(err, SmootherError::Unconstrained { vars: vec![X(77)] });
-    assert!(err.to_string().contains("Pose(77)"), "{err}");
+    assert!(err.to_string().contains("x77"), "{err}");
 }
 
 #[test]
@@ -264,12 +272,7 @@ fn a_rank_deficient_system_names_the_variable() {
         ..SolverOptions::default()
     };
     let err = optimize(&mut problem, &gn).expect_err("rank deficient");
-    assert_eq!(
-        err,
-        SmootherError::RankDeficient {
-            vars: vec![VarId::Landmark(5)]
-        }
-    );
+    assert_eq!(err, SmootherError::RankDeficient { vars: vec![L(5)] });
 }
 
 #[test]
@@ -300,7 +303,7 @@ fn nan_measurements_and_values_are_reported_with_the_factor() {
     ));
     let mut g = graph("pose2example");
     g.values
-        .insert(X(3), Value::Pose2(Se2::new(f64::NAN, 0.0, 0.0)));
+        .insert(VarId::Pose(3), Value::Pose2(Se2::new(f64::NAN, 0.0, 0.0)));
     assert_eq!(
         Problem::from_graph(&g).expect_err("nan value"),
         SmootherError::NonFiniteValue { var: X(3) }

@@ -3,16 +3,15 @@
 //! `Values` as the poses, estimated by every solver, with their Jacobians,
 //! marginals and errors checked.
 
-use diptych_core::Value;
 use diptych_geometry::{LieGroup, Se2, So2};
 use diptych_models::{Gaussian, wrap_angle};
 use diptych_smoother::factors::{Between, PosePrior};
-use diptych_smoother::isam2::{Isam2, Isam2Error, Isam2Params};
-use diptych_smoother::marginals::dense_information_of;
+use diptych_smoother::isam2::{Isam2, Isam2Params};
+use diptych_smoother::marginals::dense_information;
 use diptych_smoother::{
-    BinaryFactor, BinaryResidual, DoglegParams, Gauge, Key, LevenbergMarquardtParams,
-    LinearSolverKind, Method, Problem, SmootherError, SolverOptions, StoppingCriteria, Symbol,
-    UnaryFactor, UnaryResidual, Values, Variable, X, marginal_covariances_of, optimize,
+    BinaryFactor, BinaryResidual, DoglegParams, Gauge, GraphFactor, Key, LevenbergMarquardtParams,
+    LinearSolverKind, Method, Problem, SmootherError, SolverOptions, StoppingCriteria, Termination,
+    UnaryFactor, UnaryResidual, Values, Variable, X, marginal_covariances, optimize,
 };
 use nalgebra::{Matrix1, Matrix1x3, SMatrix, SVector, Vector1, Vector2};
 use rand::SeedableRng;
@@ -155,8 +154,8 @@ fn close<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>, b: &SMatrix<f64
     );
 }
 
-const OFFSET: Symbol = Symbol { tag: 'c', index: 0 };
-const CLOCK: Symbol = Symbol { tag: 'b', index: 0 };
+const OFFSET: Key = Key::new('c', 0);
+const CLOCK: Key = Key::new('b', 0);
 
 /// The ground truth of a planar drive: `n` poses on a gentle arc.
 fn truth(n: u64) -> Vec<Se2> {
@@ -180,13 +179,15 @@ fn compass_problem(poses: &[Se2], offset: f64, noisy: bool, seed: u64) -> Proble
     let mut values = Values::new();
     for (i, p) in poses.iter().enumerate() {
         let k = i as f64;
-        values.insert(
-            X(i as u64),
-            Value::Pose2(p.compose(&Se2::new(0.05 * k, -0.03 * k, 0.02 * k))),
-        );
+        values
+            .insert(
+                X(i as u64),
+                p.compose(&Se2::new(0.05 * k, -0.03 * k, 0.02 * k)),
+            )
+            .expect("finite");
     }
     values
-        .insert_variable(OFFSET, HeadingOffset(So2::from_angle(0.0)))
+        .insert(OFFSET, HeadingOffset(So2::from_angle(0.0)))
         .expect("finite");
     let mut problem = Problem::new(values);
     problem
@@ -216,9 +217,9 @@ fn compass_problem(poses: &[Se2], offset: f64, noisy: bool, seed: u64) -> Proble
             z += compass.sample(&mut rng)[0];
         }
         problem
-            .add_keyed_factor(Box::new(BinaryFactor::new(
-                Key::from(X(i as u64)),
-                Key::from(OFFSET),
+            .add_factor(Box::new(BinaryFactor::new(
+                X(i as u64),
+                OFFSET,
                 BiasedCompass { z: wrap_angle(z) },
                 compass,
             )))
@@ -230,7 +231,7 @@ fn compass_problem(poses: &[Se2], offset: f64, noisy: bool, seed: u64) -> Proble
 fn offset_of(problem: &Problem) -> f64 {
     problem
         .values()
-        .variable::<HeadingOffset, 1>(OFFSET)
+        .get::<HeadingOffset, 1>(OFFSET)
         .expect("offset")
         .0
         .angle()
@@ -282,7 +283,7 @@ fn noise_free_heading_offset_is_recovered_by_every_solver() {
                 offset_of(&problem)
             );
             for (i, p) in poses.iter().enumerate() {
-                let estimate = problem.values().pose2(X(i as u64)).expect("pose");
+                let estimate = *problem.values().get::<Se2, 3>(X(i as u64)).expect("pose");
                 assert!(p.local(&estimate).norm() < 1e-6, "{method:?} pose {i}");
             }
         }
@@ -306,10 +307,8 @@ fn noisy_heading_offset_is_within_its_marginal_bounds_for_gn_and_lm() {
         };
         let report = optimize(&mut problem, &options).expect("solve");
         assert!(report.converged, "{method:?}");
-        let key = Key::from(OFFSET);
-        let sigma = marginal_covariances_of(&problem, &[key], Gauge::default()).expect("marginal")
-            [&key][(0, 0)]
-            .sqrt();
+        let key = OFFSET;
+        let sigma = marginal_covariances(&problem, &[key]).expect("marginal")[&key][(0, 0)].sqrt();
         // No worse than the one reading on the pose the prior fixes, no
         // better than 40 readings on exactly known headings.
         assert!(sigma < 0.02 && sigma > 0.02 / 40f64.sqrt(), "sigma {sigma}");
@@ -339,14 +338,11 @@ fn beacons() -> [Vector2<f64>; 4] {
 fn clock_problem(poses: &[Se2], bias: f64) -> Problem {
     let mut values = Values::new();
     for (i, p) in poses.iter().enumerate() {
-        values.insert(
-            X(i as u64),
-            Value::Pose2(p.compose(&Se2::new(0.3, -0.2, 0.05))),
-        );
+        values
+            .insert(X(i as u64), p.compose(&Se2::new(0.3, -0.2, 0.05)))
+            .expect("finite");
     }
-    values
-        .insert_variable(CLOCK, ClockBias(0.0))
-        .expect("finite");
+    values.insert(CLOCK, ClockBias(0.0)).expect("finite");
     let mut problem = Problem::new(values);
     let odometry = Gaussian::from_sigmas([0.02, 0.02, 0.01]).expect("noise");
     let ranging = Gaussian::from_sigmas([0.05]).expect("noise");
@@ -364,9 +360,9 @@ fn clock_problem(poses: &[Se2], bias: f64) -> Problem {
         for beacon in beacons() {
             let z = (p.translation - beacon).norm() + SOUND * bias;
             problem
-                .add_keyed_factor(Box::new(BinaryFactor::new(
-                    Key::from(X(i as u64)),
-                    Key::from(CLOCK),
+                .add_factor(Box::new(BinaryFactor::new(
+                    X(i as u64),
+                    CLOCK,
                     PseudoRange { beacon, z },
                     ranging,
                 )))
@@ -393,13 +389,10 @@ fn clock_bias_is_recovered_jointly_with_the_poses() {
         };
         let report = optimize(&mut problem, &options).expect("solve");
         assert!(report.anchored.is_empty());
-        let estimate = problem
-            .values()
-            .variable::<ClockBias, 1>(CLOCK)
-            .expect("bias");
+        let estimate = problem.values().get::<ClockBias, 1>(CLOCK).expect("bias");
         assert!((estimate.0 - bias).abs() < 1e-9, "{method:?}: {estimate:?}");
         for (i, p) in poses.iter().enumerate() {
-            let estimate = problem.values().pose2(X(i as u64)).expect("pose");
+            let estimate = *problem.values().get::<Se2, 3>(X(i as u64)).expect("pose");
             assert!(p.local(&estimate).norm() < 1e-6, "{method:?} pose {i}");
         }
     }
@@ -444,9 +437,9 @@ fn user_factor_jacobians_match_central_differences() {
 fn marginal_of_a_user_variable_matches_the_dense_inverse() {
     let mut problem = compass_problem(&truth(10), 0.2, true, 3);
     optimize(&mut problem, &SolverOptions::default()).expect("solve");
-    let keys = [Key::from(OFFSET), Key::from(X(4))];
-    let marginals = marginal_covariances_of(&problem, &keys, Gauge::default()).expect("marginals");
-    let (dense, starts) = dense_information_of(&problem, &keys, Gauge::default()).expect("dense");
+    let keys = [OFFSET, X(4)];
+    let marginals = marginal_covariances(&problem, &keys).expect("marginals");
+    let (dense, starts) = dense_information(&problem, &keys).expect("dense");
     let inverse = dense.try_inverse().expect("invertible");
     for (key, (start, dim)) in keys.iter().zip(starts.iter().zip([1, 3])) {
         let block = inverse.view((*start, *start), (dim, dim));
@@ -463,14 +456,12 @@ fn marginal_of_a_user_variable_matches_the_dense_inverse() {
 fn marginal_of_a_linear_user_problem_is_the_hand_computed_one() {
     // Two priors of sigma 0.1 and 0.2 on one bias: 1 / (1/0.01 + 1/0.04).
     let mut values = Values::new();
-    values
-        .insert_variable(CLOCK, ClockBias(0.5))
-        .expect("finite");
+    values.insert(CLOCK, ClockBias(0.5)).expect("finite");
     let mut problem = Problem::new(values);
     for (z, sigma) in [(0.1, 0.1), (0.3, 0.2)] {
         problem
-            .add_keyed_factor(Box::new(UnaryFactor::new(
-                Key::from(CLOCK),
+            .add_factor(Box::new(UnaryFactor::new(
+                CLOCK,
                 ClockPrior(z),
                 Gaussian::from_sigmas([sigma]).expect("noise"),
             )))
@@ -478,14 +469,11 @@ fn marginal_of_a_linear_user_problem_is_the_hand_computed_one() {
     }
     let report = optimize(&mut problem, &SolverOptions::default()).expect("solve");
     assert!(report.anchored.is_empty());
-    let estimate = problem
-        .values()
-        .variable::<ClockBias, 1>(CLOCK)
-        .expect("bias");
+    let estimate = problem.values().get::<ClockBias, 1>(CLOCK).expect("bias");
     // Weighted mean (0.1 * 100 + 0.3 * 25) / 125.
     assert!((estimate.0 - 0.14).abs() < 1e-9, "{estimate:?}");
-    let key = Key::from(CLOCK);
-    let marginals = marginal_covariances_of(&problem, &[key], Gauge::default()).expect("marginal");
+    let key = CLOCK;
+    let marginals = marginal_covariances(&problem, &[key]).expect("marginal");
     assert!((marginals[&key][(0, 0)] - 1.0 / 125.0).abs() < 1e-12);
 }
 
@@ -493,13 +481,13 @@ fn marginal_of_a_linear_user_problem_is_the_hand_computed_one() {
 /// clock bias, whose factors the caller adds.
 fn small_problem() -> Problem {
     let mut values = Values::new();
-    values.insert(X(0), Value::Pose2(Se2::new(1.0, 2.0, 0.3)));
     values
-        .insert_variable(OFFSET, HeadingOffset(So2::from_angle(0.0)))
+        .insert(X(0), Se2::new(1.0, 2.0, 0.3))
         .expect("finite");
     values
-        .insert_variable(CLOCK, ClockBias(0.0))
+        .insert(OFFSET, HeadingOffset(So2::from_angle(0.0)))
         .expect("finite");
+    values.insert(CLOCK, ClockBias(0.0)).expect("finite");
     let mut problem = Problem::new(values);
     problem
         .add_factor(Box::new(UnaryFactor::new(
@@ -509,9 +497,9 @@ fn small_problem() -> Problem {
         )))
         .expect("prior");
     problem
-        .add_keyed_factor(Box::new(BinaryFactor::new(
-            Key::from(X(0)),
-            Key::from(OFFSET),
+        .add_factor(Box::new(BinaryFactor::new(
+            X(0),
+            OFFSET,
             BiasedCompass { z: 0.5 },
             Gaussian::from_sigmas([0.02]).expect("noise"),
         )))
@@ -523,18 +511,13 @@ fn small_problem() -> Problem {
 fn a_user_variable_without_factors_is_named_as_unconstrained() {
     let mut problem = small_problem();
     let err = optimize(&mut problem, &SolverOptions::default()).expect_err("b0 is free");
-    assert_eq!(
-        err,
-        SmootherError::UnconstrainedKeys {
-            keys: vec![Key::from(CLOCK)]
-        }
-    );
+    assert_eq!(err, SmootherError::Unconstrained { vars: vec![CLOCK] });
     assert_eq!(err.to_string(), "no factor constrains b0");
-    assert_eq!(err.keys(), vec![Key::from(CLOCK)]);
+    assert_eq!(err.keys(), vec![CLOCK]);
     problem.fix(CLOCK).expect("known key");
     optimize(&mut problem, &SolverOptions::default()).expect("b0 held fixed");
     assert_eq!(
-        problem.values().variable::<ClockBias, 1>(CLOCK),
+        problem.values().get::<ClockBias, 1>(CLOCK),
         Some(&ClockBias(0.0))
     );
     assert!((offset_of(&problem) - 0.2).abs() < 1e-6);
@@ -549,9 +532,9 @@ fn an_undetermined_user_variable_is_named_as_rank_deficient() {
     ] {
         let mut problem = small_problem();
         problem
-            .add_keyed_factor(Box::new(BinaryFactor::new(
-                Key::from(X(0)),
-                Key::from(CLOCK),
+            .add_factor(Box::new(BinaryFactor::new(
+                X(0),
+                CLOCK,
                 BiasIgnored,
                 Gaussian::from_sigmas([0.1]).expect("noise"),
             )))
@@ -564,9 +547,7 @@ fn an_undetermined_user_variable_is_named_as_rank_deficient() {
         let err = optimize(&mut problem, &options).expect_err("b0 is undetermined");
         assert_eq!(
             err,
-            SmootherError::RankDeficientKeys {
-                keys: vec![Key::from(CLOCK)]
-            },
+            SmootherError::RankDeficient { vars: vec![CLOCK] },
             "{linear_solver:?}"
         );
         assert_eq!(err.to_string(), "the linear system is rank deficient at b0");
@@ -578,17 +559,15 @@ fn a_part_of_user_variables_only_is_not_anchored() {
     // Two clocks compared with each other and nothing else: their common
     // offset is free, and no gauge anchor hides it.
     let mut values = Values::new();
+    values.insert(CLOCK, ClockBias(0.0)).expect("finite");
     values
-        .insert_variable(CLOCK, ClockBias(0.0))
-        .expect("finite");
-    values
-        .insert_variable(Symbol::new('b', 1), ClockBias(0.1))
+        .insert(Key::new('b', 1), ClockBias(0.1))
         .expect("finite");
     let mut problem = Problem::new(values);
     problem
-        .add_keyed_factor(Box::new(BinaryFactor::new(
-            Key::from(CLOCK),
-            Key::user('b', 1),
+        .add_factor(Box::new(BinaryFactor::new(
+            CLOCK,
+            Key::new('b', 1),
             RelativeClock,
             Gaussian::from_sigmas([0.01]).expect("noise"),
         )))
@@ -600,44 +579,28 @@ fn a_part_of_user_variables_only_is_not_anchored() {
             ..SolverOptions::default()
         };
         let err = optimize(&mut problem, &options).expect_err("free offset");
-        let SmootherError::RankDeficientKeys { keys } = &err else {
+        let SmootherError::RankDeficient { vars } = &err else {
             panic!("{err:?}");
         };
-        assert_eq!(keys.len(), 1);
-        assert!(matches!(keys[0], Key::User(Symbol { tag: 'b', .. })));
+        assert_eq!(vars.len(), 1);
+        assert!(matches!(vars[0], Key { tag: 'b', .. }));
     }
     problem.fix(CLOCK).expect("known");
     optimize(&mut problem, &SolverOptions::default()).expect("b0 held fixed");
-    let b1 = problem.values().variable::<ClockBias, 1>(Key::user('b', 1));
+    let b1 = problem.values().get::<ClockBias, 1>(Key::new('b', 1));
     assert!((b1.expect("b1").0).abs() < 1e-9);
 }
 
 #[test]
 fn non_finite_user_values_are_rejected() {
     let mut values = Values::new();
-    let err = values
-        .insert_variable(CLOCK, ClockBias(f64::NAN))
-        .expect_err("NaN");
-    assert_eq!(
-        err,
-        SmootherError::NonFiniteKey {
-            key: Key::from(CLOCK)
-        }
-    );
+    let err = values.insert(CLOCK, ClockBias(f64::NAN)).expect_err("NaN");
+    assert_eq!(err, SmootherError::NonFiniteValue { var: CLOCK });
     assert_eq!(err.to_string(), "the value of b0 is NaN or infinite");
     assert!(values.is_empty());
-    values
-        .insert_variable(CLOCK, ClockBias(1.0))
-        .expect("finite");
-    assert!(
-        values
-            .insert_variable(CLOCK, ClockBias(f64::INFINITY))
-            .is_err()
-    );
-    assert_eq!(
-        values.variable::<ClockBias, 1>(CLOCK),
-        Some(&ClockBias(1.0))
-    );
+    values.insert(CLOCK, ClockBias(1.0)).expect("finite");
+    assert!(values.insert(CLOCK, ClockBias(f64::INFINITY)).is_err());
+    assert_eq!(values.get::<ClockBias, 1>(CLOCK), Some(&ClockBias(1.0)));
 }
 
 #[test]
@@ -646,33 +609,29 @@ fn factors_on_wrong_missing_or_repeated_user_keys_are_rejected() {
     let noise = Gaussian::from_sigmas([0.02]).expect("noise");
     // The clock bias has the offset's dimension but another type.
     let err = problem
-        .add_keyed_factor(Box::new(BinaryFactor::new(
-            Key::from(X(0)),
-            Key::from(CLOCK),
+        .add_factor(Box::new(BinaryFactor::new(
+            X(0),
+            CLOCK,
             BiasedCompass { z: 0.0 },
             noise,
         )))
         .expect_err("type");
     assert!(
-        matches!(err, SmootherError::KeyTypeMismatch { key, .. } if key == Key::from(CLOCK)),
+        matches!(err, SmootherError::TypeMismatch { var, .. } if var == CLOCK),
         "{err:?}"
     );
     assert_eq!(err.to_string(), "factor #2 expects a different type for b0");
     // A pose where the clock is expected: another dimension.
     let err = problem
-        .add_keyed_factor(Box::new(UnaryFactor::new(
-            Key::from(X(0)),
-            ClockPrior(0.0),
-            noise,
-        )))
+        .add_factor(Box::new(UnaryFactor::new(X(0), ClockPrior(0.0), noise)))
         .expect_err("dimension");
     assert!(
         matches!(err, SmootherError::TypeMismatch { var, .. } if var == X(0)),
         "{err:?}"
     );
     let err = problem
-        .add_keyed_factor(Box::new(UnaryFactor::new(
-            Key::user('b', 9),
+        .add_factor(Box::new(UnaryFactor::new(
+            Key::new('b', 9),
             ClockPrior(0.0),
             noise,
         )))
@@ -682,22 +641,22 @@ fn factors_on_wrong_missing_or_repeated_user_keys_are_rejected() {
         "factor #2 refers to b9, which has no value"
     );
     let err = problem
-        .add_keyed_factor(Box::new(BinaryFactor::new(
-            Key::from(CLOCK),
-            Key::from(CLOCK),
+        .add_factor(Box::new(BinaryFactor::new(
+            CLOCK,
+            CLOCK,
             RelativeClock,
             noise,
         )))
         .expect_err("repeated");
-    assert!(matches!(err, SmootherError::RepeatedKey { .. }), "{err:?}");
-    assert_eq!(problem.factors().len(), 2);
-    assert_eq!(
-        problem.factors()[1].keys(),
-        vec![Key::from(X(0)), Key::from(OFFSET)]
+    assert!(
+        matches!(err, SmootherError::RepeatedVariable { .. }),
+        "{err:?}"
     );
+    assert_eq!(problem.factors().len(), 2);
+    assert_eq!(problem.factors()[1].keys(), vec![X(0), OFFSET]);
     assert_eq!(
-        problem.fix(Key::user('q', 1)),
-        Err(SmootherError::UnknownKey(Key::user('q', 1)))
+        problem.fix(Key::new('q', 1)),
+        Err(SmootherError::UnknownVariable(Key::new('q', 1)))
     );
 }
 
@@ -718,72 +677,56 @@ impl BinaryResidual<1, 1, 1> for RelativeClock {
 }
 
 #[test]
-fn values_keep_user_variables_after_the_built_in_ones() {
+fn values_keep_every_variable_in_insertion_order() {
     let mut values = Values::new();
+    values.insert(CLOCK, ClockBias(0.25)).expect("finite");
+    values.insert(X(0), Se2::identity()).expect("finite");
     values
-        .insert_variable(CLOCK, ClockBias(0.25))
+        .insert(OFFSET, HeadingOffset(So2::from_angle(0.1)))
         .expect("finite");
-    values.insert(X(0), Value::Pose2(Se2::identity()));
-    values
-        .insert_variable(OFFSET, HeadingOffset(So2::from_angle(0.1)))
-        .expect("finite");
-    values.insert(X(1), Value::Point2(Vector2::new(1.0, 2.0)));
+    values.insert(X(1), Vector2::new(1.0, 2.0)).expect("finite");
     assert_eq!(values.len(), 4);
     assert_eq!(
         values.keys().collect::<Vec<_>>(),
-        vec![
-            Key::from(X(0)),
-            Key::from(X(1)),
-            Key::from(CLOCK),
-            Key::from(OFFSET)
-        ]
+        vec![CLOCK, X(0), OFFSET, X(1)]
     );
-    assert_eq!(values.slot_of(CLOCK), Some(2));
-    assert_eq!(values.key_of(3), Some(Key::from(OFFSET)));
-    assert_eq!(values.key_of(4), None);
-    assert_eq!(values.dim_at(2), Some(1));
-    // The VarId-keyed view is the built-in variables only.
-    assert_eq!(values.iter().count(), 2);
+    assert_eq!(values.slot(CLOCK), Some(0));
+    assert_eq!(values.key_at(3), Some(X(1)));
+    assert_eq!(values.key_at(4), None);
+    assert_eq!(values.dim_at(0), Some(1));
+    // The data view holds the pose-graph variables of built-in types only.
     assert_eq!(values.to_map().len(), 2);
+    assert_eq!(values.value(CLOCK), None);
     // Typed reads check the type, built-in or user.
-    assert_eq!(
-        values.variable::<ClockBias, 1>(CLOCK),
-        Some(&ClockBias(0.25))
-    );
-    assert_eq!(values.variable::<HeadingOffset, 1>(CLOCK), None);
-    assert_eq!(values.variable::<Se2, 3>(X(0)), Some(&Se2::identity()));
-    assert_eq!(values.variable::<Se2, 3>(X(1)), None);
-    // A symbol never names a pose, whatever its letter.
-    assert!(!values.contains(Key::user('X', 0)));
-    assert_ne!(Key::user('X', 0), Key::from(X(0)));
+    assert_eq!(values.get::<ClockBias, 1>(CLOCK), Some(&ClockBias(0.25)));
+    assert_eq!(values.get::<HeadingOffset, 1>(CLOCK), None);
+    assert_eq!(values.get::<Se2, 3>(X(0)), Some(&Se2::identity()));
+    assert_eq!(values.get::<Se2, 3>(X(1)), None);
+    // One key space: `x0` is pose 0 whatever the spelling; letters are
+    // case-sensitive.
+    assert_eq!(Key::new('x', 0), X(0));
+    assert!(!values.contains(Key::new('X', 0)));
     // Equality and copies see the user values.
     let mut other = values.clone();
     assert_eq!(other, values);
-    other
-        .insert_variable(CLOCK, ClockBias(0.5))
-        .expect("finite");
+    other.insert(CLOCK, ClockBias(0.5)).expect("finite");
     assert_ne!(other, values);
-    assert_eq!(
-        values.variable::<ClockBias, 1>(CLOCK),
-        Some(&ClockBias(0.25))
-    );
+    assert_eq!(values.get::<ClockBias, 1>(CLOCK), Some(&ClockBias(0.25)));
 }
 
 #[test]
 fn set_values_replaces_user_variables_of_the_same_type_only() {
     let mut problem = small_problem();
     let mut update = Values::new();
-    update
-        .insert_variable(CLOCK, ClockBias(2.0))
-        .expect("finite");
+    update.insert(CLOCK, ClockBias(2.0)).expect("finite");
     problem.set_values(&update).expect("same type");
     assert_eq!(
-        problem.values().variable::<ClockBias, 1>(CLOCK),
+        problem.values().get::<ClockBias, 1>(CLOCK),
         Some(&ClockBias(2.0))
     );
     let mut wrong = Values::new();
     wrong
-        .insert_variable(CLOCK, HeadingOffset(So2::from_angle(0.0)))
+        .insert(CLOCK, HeadingOffset(So2::from_angle(0.0)))
         .expect("finite");
     assert!(matches!(
         problem.set_values(&wrong),
@@ -791,34 +734,129 @@ fn set_values_replaces_user_variables_of_the_same_type_only() {
     ));
     let mut unknown = Values::new();
     unknown
-        .insert_variable(Symbol::new('z', 3), ClockBias(0.0))
+        .insert(Key::new('z', 3), ClockBias(0.0))
         .expect("finite");
     assert_eq!(
         problem.set_values(&unknown),
-        Err(SmootherError::UnknownKey(Key::user('z', 3)))
+        Err(SmootherError::UnknownVariable(Key::new('z', 3)))
     );
     assert_eq!(
-        problem.values().variable::<ClockBias, 1>(CLOCK),
+        problem.values().get::<ClockBias, 1>(CLOCK),
         Some(&ClockBias(2.0))
     );
 }
 
+/// The compass drive of [`compass_problem`] (noisy), as the steps an
+/// online estimator sees them: each pose (and, at the first, the offset)
+/// with its initial value, and the factors that reach it.
+fn compass_steps(
+    poses: &[Se2],
+    offset: f64,
+    seed: u64,
+) -> Vec<(Values, Vec<Box<dyn GraphFactor>>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let odometry = Gaussian::from_sigmas([0.02, 0.02, 0.01]).expect("noise");
+    let compass = Gaussian::from_sigmas([0.02]).expect("noise");
+    let mut steps = Vec::with_capacity(poses.len());
+    for (i, p) in poses.iter().enumerate() {
+        let (k, key) = (i as f64, X(i as u64));
+        let mut values = Values::new();
+        values
+            .insert(key, p.compose(&Se2::new(0.05 * k, -0.03 * k, 0.02 * k)))
+            .expect("finite");
+        let mut factors: Vec<Box<dyn GraphFactor>> = Vec::new();
+        if i == 0 {
+            values
+                .insert(OFFSET, HeadingOffset(So2::from_angle(0.0)))
+                .expect("finite");
+            factors.push(Box::new(UnaryFactor::new(
+                key,
+                PosePrior::new(*p),
+                Gaussian::from_sigmas([1e-3; 3]).expect("noise"),
+            )));
+        } else {
+            let z = poses[i - 1].between(p).retract(&odometry.sample(&mut rng));
+            factors.push(Box::new(BinaryFactor::new(
+                X(i as u64 - 1),
+                key,
+                Between::new(z),
+                odometry,
+            )));
+        }
+        let z = wrap_angle(p.theta() + offset + compass.sample(&mut rng)[0]);
+        factors.push(Box::new(BinaryFactor::new(
+            key,
+            OFFSET,
+            BiasedCompass { z },
+            compass,
+        )));
+        steps.push((values, factors));
+    }
+    steps
+}
+
 #[test]
-fn isam2_refuses_user_variables_by_name() {
-    let mut isam = Isam2::new(Isam2Params::default());
-    let mut values = Values::new();
-    values.insert(X(0), Value::Pose2(Se2::identity()));
-    values
-        .insert_variable(CLOCK, ClockBias(0.0))
-        .expect("finite");
-    let err = isam
-        .update(Vec::new(), &values, &[])
-        .expect_err("a user variable");
-    assert!(
-        matches!(err, Isam2Error::UserVariable(s) if s == CLOCK),
-        "{err}"
-    );
-    assert!(err.to_string().contains("b0"), "{err}");
-    assert_eq!(isam.num_factors(), 0);
-    assert!(isam.estimate_of(X(0)).is_none());
+fn isam2_estimates_a_user_variable_online_as_batch_gauss_newton_does() {
+    let poses = truth(12);
+    for seed in [5, 6, 7] {
+        // Online: one update per step, every update a full relinearisation.
+        let mut isam = Isam2::new(Isam2Params::exact());
+        for (values, factors) in compass_steps(&poses, 0.2, seed) {
+            isam.update(factors, &values, &[]).expect("update");
+        }
+        for _ in 0..10 {
+            isam.relinearize_all().expect("relinearise");
+        }
+        // Batch: the same variables and factors, added to a problem that
+        // starts empty.
+        let mut batch = Problem::new(Values::new());
+        for (values, factors) in compass_steps(&poses, 0.2, seed) {
+            batch.add_variables(&values).expect("new variables");
+            for factor in factors {
+                batch.add_factor(factor).expect("factor");
+            }
+        }
+        let options = SolverOptions {
+            method: Method::GaussNewton,
+            stopping: tight(),
+            ..SolverOptions::default()
+        };
+        let report = optimize(&mut batch, &options).expect("batch");
+        // At the optimum to rounding: converged, or no step decreases the cost.
+        assert!(
+            matches!(
+                report.termination,
+                Termination::Converged | Termination::NoDecrease
+            ),
+            "seed {seed}: {:?}",
+            report.termination
+        );
+        let estimate = isam.calculate_estimate();
+        let online = estimate.get::<HeadingOffset, 1>(OFFSET).expect("offset");
+        let offline = batch
+            .values()
+            .get::<HeadingOffset, 1>(OFFSET)
+            .expect("offset");
+        assert!(
+            online.0.between(&offline.0).log()[0].abs() < 1e-9,
+            "seed {seed}: {online:?} against {offline:?}"
+        );
+        assert!(
+            (offline.0.angle() - 0.2).abs() < 0.05,
+            "seed {seed}: {offline:?}"
+        );
+        for i in 0..poses.len() as u64 {
+            let a = estimate.get::<Se2, 3>(X(i)).expect("pose");
+            let b = batch.values().get::<Se2, 3>(X(i)).expect("pose");
+            assert!(a.between(b).log().amax() < 1e-9, "seed {seed} x{i}");
+        }
+        // The offset's marginal from the Bayes tree equals the batch one.
+        let tree = isam.marginal_covariance(OFFSET).expect("marginal");
+        let sparse = marginal_covariances(&batch, &[OFFSET]).expect("marginal");
+        let expected = &sparse[&OFFSET];
+        assert!(
+            (&tree - expected).amax() <= 1e-6 * expected.amax(),
+            "seed {seed}: {tree} against {expected}"
+        );
+    }
 }

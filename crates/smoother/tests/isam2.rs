@@ -4,15 +4,17 @@
 
 mod isam2_common;
 
-use diptych_core::{FactorKind, Value};
-use diptych_geometry::LieGroup;
+use diptych_core::{FactorKind, Value, VarId};
+use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::{Factorization, Isam2, Isam2Error, Isam2Params};
 use diptych_smoother::{
     GraphFactor, L, Method, Problem, SmootherError, SolverOptions, StoppingCriteria, Values, X,
     optimize,
 };
-use isam2_common::{dense_system, feed, gauss_newton_step, max_difference, random_world};
+use isam2_common::{
+    dense_system, estimate_value, feed, gauss_newton_step, max_difference, random_world,
+};
 use nalgebra::DMatrix;
 
 /// Both clique factorisations.
@@ -63,8 +65,8 @@ fn iterate_to_convergence(isam: &mut Isam2) {
 /// The estimate in the slot order of `reference`.
 fn reordered(estimate: &Values, reference: &Values) -> Values {
     reference
-        .iter()
-        .map(|(k, _)| (k, *estimate.get(k).expect("present")))
+        .keys()
+        .map(|k| (k, estimate.value(k).expect("present")))
         .collect()
 }
 
@@ -172,8 +174,8 @@ fn remove_a_wrong_loop_closure(factorization: Factorization) {
         kept.extend(step.factors.iter().copied());
     }
     let wrong = FactorKind::Between2 {
-        from: X(2),
-        to: X(14),
+        from: VarId::Pose(2),
+        to: VarId::Pose(14),
         z: diptych_geometry::Se2::new(3.0, -2.0, 1.0),
         information: world.odometry_information,
     };
@@ -237,7 +239,7 @@ fn marginals_from_the_bayes_tree_match_the_dense_inverse() {
         }
         let (cov, offsets) = dense_covariance(&isam, &all);
         let theta = isam.linearization_point();
-        let keys: Vec<_> = theta.iter().map(|(k, _)| k).collect();
+        let keys: Vec<_> = theta.keys().collect();
         let mut checked = 0;
         for (i, &a) in keys.iter().enumerate() {
             let marginal = isam.marginal_covariance(a).expect("marginal");
@@ -287,7 +289,7 @@ fn hold_a_late_constrained_pose(factorization: Factorization) {
         .update(Vec::new(), &values, &[])
         .expect("an unconstrained pose is accepted");
     assert_eq!(result.regularized, vec![X(5)]);
-    assert_eq!(isam.estimate_of(X(5)), Some(Value::Pose2(x5)));
+    assert_eq!(isam.estimate_of::<Se2, 3>(X(5)), Some(x5));
     let late: Vec<FactorKind> = world.steps[5]
         .factors
         .iter()
@@ -322,8 +324,8 @@ fn bad_updates_are_typed_errors_and_change_nothing() {
     );
     let dangling = from_kind(
         &FactorKind::Between2 {
-            from: X(4),
-            to: X(9),
+            from: VarId::Pose(4),
+            to: VarId::Pose(9),
             z: diptych_geometry::Se2::identity(),
             information: world.odometry_information,
         },
@@ -342,15 +344,17 @@ fn bad_updates_are_typed_errors_and_change_nothing() {
         .collect();
     assert_eq!(
         isam.update(Vec::new(), &again, &[]),
-        Err(Isam2Error::VariableExists(X(3)))
+        Err(Isam2Error::Smoother(SmootherError::VariableExists {
+            var: X(3)
+        }))
     );
     let point: Values = [(X(7), Value::Point2(nalgebra::Vector2::new(1.0, 2.0)))]
         .into_iter()
         .collect();
     let mistyped = from_kind(
         &FactorKind::Between2 {
-            from: X(4),
-            to: X(7),
+            from: VarId::Pose(4),
+            to: VarId::Pose(7),
             z: diptych_geometry::Se2::identity(),
             information: world.odometry_information,
         },
@@ -397,7 +401,6 @@ fn relinearisation_follows_the_threshold_and_the_skip() {
 #[test]
 fn marginals_from_the_bayes_tree_match_the_batch_marginals() {
     use diptych_core::{Factor, PoseGraph};
-    use diptych_smoother::Gauge;
     use diptych_smoother::marginals::marginal_covariances;
     use diptych_smoother::{Problem, Values};
     let world = random_world(21, 40, 0.25, 6);
@@ -412,8 +415,8 @@ fn marginals_from_the_bayes_tree_match_the_batch_marginals() {
     let theta: Values = isam.linearization_point().clone();
     graph.values = theta.to_map();
     let problem = Problem::from_graph(&graph).expect("problem");
-    let keys: Vec<_> = theta.iter().map(|(k, _)| k).collect();
-    let batch = marginal_covariances(&problem, &keys, Gauge::default()).expect("batch marginals");
+    let keys: Vec<_> = theta.keys().collect();
+    let batch = marginal_covariances(&problem, &keys).expect("batch marginals");
     for key in keys {
         let expected = &batch[&key];
         let marginal = isam.marginal_covariance(key).expect("marginal");
@@ -449,11 +452,11 @@ fn deferred_updates_back_substitute_to_the_same_estimate() {
             let mut fresh = Values::new();
             for kind in &step.factors {
                 for key in isam2_common::keys_of(kind) {
-                    if eager.estimate_of(key).is_none() && fresh.get(key).is_none() {
-                        let lookup = |q| fresh.get(q).copied().or_else(|| eager.estimate_of(q));
+                    if estimate_value(&eager, key).is_none() && !fresh.contains(key) {
+                        let lookup = |q| fresh.value(q).or_else(|| estimate_value(&eager, q));
                         let value = isam2_common::initial_value(kind, key, &lookup)
                             .expect("an initial value");
-                        fresh.insert(key, value);
+                        fresh.extend([(key, value)]);
                     }
                 }
             }
@@ -468,11 +471,14 @@ fn deferred_updates_back_substitute_to_the_same_estimate() {
             // A copy back-substituted, then the path of each variable alone.
             let difference = max_difference(&expected, &deferred.calculate_estimate());
             assert!(difference < 1e-10, "seed {seed}: {difference:e}");
-            for (key, value) in expected.iter() {
-                let single: Values = [(key, deferred.estimate_of(key).expect("known"))]
+            for key in expected.keys() {
+                let var = key.var_id().expect("a pose or a landmark");
+                let single: Values = [(key, estimate_value(&deferred, var).expect("known"))]
                     .into_iter()
                     .collect();
-                let reference: Values = [(key, *value)].into_iter().collect();
+                let reference: Values = [(key, expected.value(key).expect("built-in"))]
+                    .into_iter()
+                    .collect();
                 let difference = max_difference(&reference, &single);
                 assert!(difference < 1e-10, "seed {seed} {key:?}: {difference:e}");
             }
@@ -498,11 +504,11 @@ fn a_failed_deferred_check_leaves_the_pending_back_substitution_pending() {
     let mut fresh = Values::new();
     for kind in first {
         for key in isam2_common::keys_of(kind) {
-            if fresh.get(key).is_none() {
-                let lookup = |q| fresh.get(q).copied();
+            if !fresh.contains(key) {
+                let lookup = |q| fresh.value(q);
                 let value =
                     isam2_common::initial_value(kind, key, &lookup).expect("an initial value");
-                fresh.insert(key, value);
+                fresh.extend([(key, value)]);
             }
         }
     }
@@ -510,13 +516,13 @@ fn a_failed_deferred_check_leaves_the_pending_back_substitution_pending() {
         .expect("first update");
     let before = isam.calculate_estimate();
     let delta_before: Vec<Vec<f64>> = before
-        .iter()
-        .map(|(k, _)| isam.delta_of(k).expect("known").to_vec())
+        .keys()
+        .map(|k| isam.delta_of(k).expect("known").to_vec())
         .collect();
     // The second update is a relinearisation check; its factor names a
     // variable that exists nowhere, so it fails before changing anything.
     let orphan = FactorKind::Prior2 {
-        var: X(999),
+        var: VarId::Pose(999),
         z: diptych_geometry::Se2::identity(),
         information: nalgebra::Matrix3::identity(),
     };
@@ -529,8 +535,8 @@ fn a_failed_deferred_check_leaves_the_pending_back_substitution_pending() {
     ));
     assert_eq!(isam.calculate_estimate(), before);
     let delta_after: Vec<Vec<f64>> = before
-        .iter()
-        .map(|(k, _)| isam.delta_of(k).expect("known").to_vec())
+        .keys()
+        .map(|k| isam.delta_of(k).expect("known").to_vec())
         .collect();
     assert_eq!(delta_after, delta_before);
     assert!(

@@ -1,7 +1,7 @@
 //! iSAM2's covariances at the estimate `theta (+) delta`, not at the
 //! linearisation point `theta`.
 
-use diptych_core::{FactorKind, OnlineEstimator, Value};
+use diptych_core::{FactorKind, OnlineEstimator, VarId};
 use diptych_datasets::simulator::{SimConfig, simulate};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::factors::from_kind;
@@ -29,15 +29,15 @@ fn a_pose_held_by_a_prior_has_the_priors_covariance_at_its_estimate() {
         ..Isam2Params::default()
     });
     let mut values = Values::new();
-    values.insert(X(0), Value::Pose2(theta));
+    values.insert(X(0), theta).expect("finite");
     let prior = FactorKind::Prior2 {
-        var: X(0),
+        var: VarId::Pose(0),
         z,
         information,
     };
     isam.update(vec![from_kind(&prior, None).expect("valid")], &values, &[])
         .expect("update");
-    let Some(Value::Pose2(estimate)) = isam.estimate_of(X(0)) else {
+    let Some(estimate) = isam.estimate_of::<Se2, 3>(X(0)) else {
         panic!("a pose");
     };
     assert!(z.between(&estimate).log().amax() < 1e-12);

@@ -4,7 +4,7 @@
 
 mod isam2_common;
 
-use diptych_core::{FactorKind, Value};
+use diptych_core::{FactorKind, VarId};
 use diptych_geometry::Se2;
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::{
@@ -70,11 +70,7 @@ fn qr_and_cholesky_trees_give_the_same_estimates_and_marginals() {
         let [cholesky, qr] = &trees;
         let difference = max_difference(&cholesky.calculate_estimate(), &qr.calculate_estimate());
         assert!(difference < 1e-9, "{difference:e}");
-        let keys: Vec<_> = cholesky
-            .linearization_point()
-            .iter()
-            .map(|(k, _)| k)
-            .collect();
+        let keys: Vec<_> = cholesky.linearization_point().keys().collect();
         let mut joints = 0;
         for (i, &a) in keys.iter().enumerate() {
             let expected = cholesky.marginal_covariance(a).expect("marginal");
@@ -114,16 +110,16 @@ fn stiff_chain_error(factorization: Factorization, stiffness: f64, poses: u64) -
             0.7 - 0.2 * (k % 4) as f64,
             0.0,
         );
-        values.insert(X(k), Value::Pose2(off));
+        values.insert(X(k), off).expect("finite");
         factors.push(FactorKind::Prior2 {
-            var: X(k),
+            var: VarId::Pose(k),
             z: truth(k),
             information: Matrix3::identity(),
         });
         if k > 0 {
             factors.push(FactorKind::Between2 {
-                from: X(k - 1),
-                to: X(k),
+                from: VarId::Pose(k - 1),
+                to: VarId::Pose(k),
                 z: Se2::new(1.0, 0.0, 0.0),
                 information: Matrix3::identity() * stiffness,
             });
@@ -138,8 +134,8 @@ fn stiff_chain_error(factorization: Factorization, stiffness: f64, poses: u64) -
     assert!(result.regularized.is_empty(), "{:?}", result.regularized);
     let estimate = isam.calculate_estimate();
     (0..poses)
-        .map(|k| match estimate.get(X(k)) {
-            Some(Value::Pose2(p)) => (p.x() - truth(k).x()).abs().max(p.y().abs()),
+        .map(|k| match estimate.get::<Se2, 3>(X(k)) {
+            Some(p) => (p.x() - truth(k).x()).abs().max(p.y().abs()),
             other => panic!("X({k}) is {other:?}"),
         })
         .fold(0.0, f64::max)

@@ -169,12 +169,10 @@ fn intel_replay_stays_finite_and_reaches_its_optimum() {
         .0;
     let report = replay_graph(&graph, &Isam2Params::default(), &mut |_| {}).expect("replay");
     assert!(report.final_cost.is_finite());
-    assert!(
-        report
-            .values
-            .iter()
-            .all(|(_, v)| diptych_smoother::values::is_finite(v))
-    );
+    assert!(report.values.to_map().values().all(|v| match v {
+        diptych_core::Value::Pose2(p) => [p.x(), p.y(), p.theta()].iter().all(|c| c.is_finite()),
+        _ => false,
+    }));
     let options = ReplayOptions {
         step_costs: false,
         final_relinearizations: 5,

@@ -5,11 +5,11 @@
 //! previous values. Small changes then cannot pile up in a parent without
 //! reaching its children.
 
-use diptych_core::{FactorKind, Value, VarId};
+use diptych_core::{FactorKind, VarId};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::{Factorization, Isam2, Isam2Params, RelinearizeThreshold};
-use diptych_smoother::{GraphFactor, Values, X};
+use diptych_smoother::{GraphFactor, Key, Values, X};
 use nalgebra::Matrix3;
 
 const WILDFIRE: f64 = 0.01;
@@ -21,9 +21,9 @@ fn boxed(kind: FactorKind) -> Vec<Box<dyn GraphFactor>> {
 }
 
 /// Tangent difference `Log(a^-1 b)` of pose `key` (infinity norm).
-fn difference(a: &Values, b: &Values, key: VarId) -> f64 {
-    match (a.get(key), b.get(key)) {
-        (Some(Value::Pose2(p)), Some(Value::Pose2(q))) => p.between(q).log().amax(),
+fn difference(a: &Values, b: &Values, key: Key) -> f64 {
+    match (a.get::<Se2, 3>(key), b.get::<Se2, 3>(key)) {
+        (Some(p), Some(q)) => p.between(q).log().amax(),
         _ => unreachable!("poses only"),
     }
 }
@@ -44,22 +44,23 @@ fn errors_after_small_updates(factorization: Factorization) -> Vec<Vec<f64>> {
         factorization,
     };
     let mut isam = Isam2::new(params);
-    isam.add_fixed(X(0), Value::Pose2(Se2::identity()))
-        .expect("anchor");
+    isam.add_fixed(X(0), Se2::identity()).expect("anchor");
     let step = Se2::new(1.0, 0.0, 0.0);
     for i in 1..=POSES {
         let mut fresh = Values::new();
-        fresh.insert(X(i), Value::Pose2(Se2::new(i as f64, 0.0, 0.0)));
+        fresh
+            .insert(X(i), Se2::new(i as f64, 0.0, 0.0))
+            .expect("finite");
         let between = FactorKind::Between2 {
-            from: X(i - 1),
-            to: X(i),
+            from: VarId::Pose(i - 1),
+            to: VarId::Pose(i),
             z: step,
             information: Matrix3::from_diagonal_element(100.0),
         };
         isam.update(boxed(between), &fresh, &[]).expect("update");
     }
     let prior = FactorKind::Prior2 {
-        var: X(POSES),
+        var: VarId::Pose(POSES),
         z: Se2::new(POSES as f64 + 1.0, 0.0, 0.0),
         information: Matrix3::from_diagonal_element(0.08),
     };

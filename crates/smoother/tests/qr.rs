@@ -8,7 +8,7 @@ use common::{assert_relative, graph};
 use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::{
-    DoglegParams, Gauge, InitStrategy, LevenbergMarquardtParams, LinearSolverKind, LinearSystem,
+    DoglegParams, Gauge, InitStrategy, L, LevenbergMarquardtParams, LinearSolverKind, LinearSystem,
     Method, Problem, RobustKernel, SmootherError, SolveReport, SolverOptions, X, initialise,
     optimize,
 };
@@ -168,8 +168,8 @@ fn qr_matches_cholesky_under_robust_kernels() {
         let z = Se2::new(rng.random::<f64>() * 10.0, rng.random::<f64>() * 10.0, 1.0);
         g.factors.push(Factor {
             kind: FactorKind::Between2 {
-                from: X(from),
-                to: X(to),
+                from: VarId::Pose(from),
+                to: VarId::Pose(to),
                 z,
                 information,
             },
@@ -227,8 +227,8 @@ fn lopsided_corridor(n: usize, seed: u64) -> (PoseGraph, Vec<Se2>) {
         let d = Vector3::new(noise.x, noise.y, HEADING * uniform());
         Factor {
             kind: FactorKind::Between2 {
-                from: X(i as u64),
-                to: X(j as u64),
+                from: VarId::Pose(i as u64),
+                to: VarId::Pose(j as u64),
                 z: truth[i].between(&truth[j]).retract(&d),
                 information,
             },
@@ -241,19 +241,20 @@ fn lopsided_corridor(n: usize, seed: u64) -> (PoseGraph, Vec<Se2>) {
     }
     let mut g = PoseGraph::default();
     let mut pose = truth[0];
-    g.values.insert(X(0), Value::Pose2(pose));
+    g.values.insert(VarId::Pose(0), Value::Pose2(pose));
     for (i, f) in factors.iter().take(n - 1).enumerate() {
         if let FactorKind::Between2 { z, .. } = f.kind {
             pose = pose.compose(&z);
         }
-        g.values.insert(X(i as u64 + 1), Value::Pose2(pose));
+        g.values
+            .insert(VarId::Pose(i as u64 + 1), Value::Pose2(pose));
     }
     g.factors = factors;
     (g, truth)
 }
 
 fn pose(problem: &Problem, i: u64) -> Se2 {
-    problem.values().pose2(X(i)).expect("pose")
+    problem.values().get::<Se2, 3>(X(i)).copied().expect("pose")
 }
 
 #[test]
@@ -325,9 +326,7 @@ fn a_rank_deficient_jacobian_names_the_variable() {
         linear_solver: LinearSolverKind::Qr,
         ..SolverOptions::default()
     };
-    let expected = SmootherError::RankDeficient {
-        vars: vec![VarId::Landmark(5)],
-    };
+    let expected = SmootherError::RankDeficient { vars: vec![L(5)] };
     let mut g = graph("pose2example");
     g.values
         .insert(VarId::Landmark(5), Value::Point2(Vector2::new(3.0, 4.0)));
@@ -339,17 +338,17 @@ fn a_rank_deficient_jacobian_names_the_variable() {
     let mut small = PoseGraph::default();
     small
         .values
-        .insert(X(0), Value::Pose2(Se2::new(0.0, 0.0, 0.0)));
+        .insert(VarId::Pose(0), Value::Pose2(Se2::new(0.0, 0.0, 0.0)));
     small
         .values
-        .insert(X(1), Value::Pose2(Se2::new(1.0, 0.0, 0.0)));
+        .insert(VarId::Pose(1), Value::Pose2(Se2::new(1.0, 0.0, 0.0)));
     small
         .values
         .insert(VarId::Landmark(5), Value::Point2(Vector2::new(1.0, 3.0)));
     small.factors.push(Factor {
         kind: FactorKind::Between2 {
-            from: X(0),
-            to: X(1),
+            from: VarId::Pose(0),
+            to: VarId::Pose(1),
             z: Se2::new(1.0, 0.0, 0.0),
             information: Matrix3::identity(),
         },

@@ -5,13 +5,12 @@ use crate::args::{CertifyInit, InitChoice, LinearSolverChoice, OptimizeArgs, Sol
 use crate::commands::certify::certified;
 use crate::load::{load, source_options};
 use crate::output::print_json;
-use diptych_core::VarId;
 use diptych_datasets::format::{Format, write_graph};
 use diptych_datasets::tum::{trajectory_from_graph, write_trajectory_file};
 use diptych_smoother::init::{InitStrategy, initialise};
 use diptych_smoother::marginals::marginal_covariances;
 use diptych_smoother::{
-    DoglegParams, Gauge, LevenbergMarquardtParams, LinearSolverKind, Method, Problem, RobustKernel,
+    DoglegParams, Key, LevenbergMarquardtParams, LinearSolverKind, Method, Problem, RobustKernel,
     SolveReport, SolverOptions, optimize_with_observer,
 };
 use serde::Serialize;
@@ -71,13 +70,6 @@ fn strategy(choice: InitChoice) -> InitStrategy {
         InitChoice::Chordal => InitStrategy::Chordal,
         InitChoice::Incremental => InitStrategy::Incremental,
         InitChoice::Certified => InitStrategy::Chordal,
-    }
-}
-
-fn variable_name(key: VarId) -> String {
-    match key {
-        VarId::Pose(i) => format!("x{i}"),
-        VarId::Landmark(j) => format!("l{j}"),
     }
 }
 
@@ -146,14 +138,14 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
     .map_err(|e| CliError::msg(format!("{}: {e}", loaded.name)))?;
 
     let marginals = if args.marginals {
-        let keys: Vec<VarId> = problem.values().iter().map(|(k, _)| k).collect();
-        let covariances = marginal_covariances(&problem, &keys, Gauge::default())
-            .map_err(|e| CliError::msg(e.to_string()))?;
+        let keys: Vec<Key> = problem.values().keys().collect();
+        let covariances =
+            marginal_covariances(&problem, &keys).map_err(|e| CliError::msg(e.to_string()))?;
         Some(
             covariances
                 .into_iter()
                 .map(|(key, cov)| Marginal {
-                    variable: variable_name(key),
+                    variable: key.to_string(),
                     covariance: cov
                         .row_iter()
                         .map(|r| r.iter().copied().collect())

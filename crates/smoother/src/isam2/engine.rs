@@ -6,8 +6,8 @@ use super::tree::{BayesTree, NONE, TopProblem};
 use super::{Isam2Error, Isam2Params, UpdateResult};
 use crate::error::{FactorRef, SmootherError};
 use crate::factor::{EvalError, GraphFactor};
-use crate::values::{Key, Values, is_finite, retract, tangent_dim};
-use diptych_core::{Value, VarId};
+use crate::values::{Key, Stored, Values, Variable};
+use nalgebra::SVector;
 use std::borrow::Cow;
 
 /// A factor of the estimator with its variables and its linearisation at
@@ -90,12 +90,26 @@ impl Isam2 {
     }
 
     /// Adds a variable held constant at `value` (a gauge anchor or a known
-    /// quantity): it is not estimated and adds no term of its own.
-    pub fn add_fixed(&mut self, key: VarId, value: Value) -> Result<(), Isam2Error> {
-        if self.theta.slot(key).is_some() {
-            return Err(Isam2Error::VariableExists(key));
+    /// quantity), of any [`Variable`] type: it is not estimated and adds no
+    /// term of its own.
+    pub fn add_fixed<V: Variable<D>, const D: usize>(
+        &mut self,
+        key: impl Into<Key>,
+        value: V,
+    ) -> Result<(), Isam2Error> {
+        let key = key.into();
+        if !value.all_finite() {
+            return Err(SmootherError::NonFiniteValue { var: key }.into());
         }
-        if !is_finite(&value) {
+        self.add_fixed_stored(key, Stored::of::<V, D>(value))
+    }
+
+    /// [`Isam2::add_fixed`] of a stored value.
+    pub(super) fn add_fixed_stored(&mut self, key: Key, value: Stored) -> Result<(), Isam2Error> {
+        if self.theta.contains(key) {
+            return Err(SmootherError::VariableExists { var: key }.into());
+        }
+        if !value.all_finite() {
             return Err(SmootherError::NonFiniteValue { var: key }.into());
         }
         self.push_variable(key, value, true);
@@ -103,7 +117,7 @@ impl Isam2 {
     }
 
     /// Whether `key` is held constant.
-    pub fn is_fixed(&self, key: VarId) -> bool {
+    pub fn is_fixed(&self, key: impl Into<Key>) -> bool {
         self.theta.slot(key).is_some_and(|s| self.fixed[s])
     }
 
@@ -217,18 +231,12 @@ impl Isam2 {
     }
 
     fn check_new_values(&self, new_values: &Values) -> Result<(), Isam2Error> {
-        if let Some(symbol) = new_values.keys().find_map(|k| match k {
-            Key::User(symbol) => Some(symbol),
-            Key::Var(_) => None,
-        }) {
-            return Err(Isam2Error::UserVariable(symbol));
-        }
-        for (key, value) in new_values.iter() {
-            if self.theta.slot(key).is_some() {
-                return Err(Isam2Error::VariableExists(key));
+        for (slot, var) in new_values.keys().enumerate() {
+            if self.theta.contains(var) {
+                return Err(SmootherError::VariableExists { var }.into());
             }
-            if !is_finite(value) {
-                return Err(SmootherError::NonFiniteValue { var: key }.into());
+            if !new_values.stored(slot).all_finite() {
+                return Err(SmootherError::NonFiniteValue { var }.into());
             }
         }
         Ok(())
@@ -261,8 +269,8 @@ impl Isam2 {
                 });
             }
             let (index, value) = match (self.theta.slot(var), new_values.slot(var)) {
-                (Some(s), _) => (s, self.theta.at(s)),
-                (None, Some(s)) => (self.theta.len() + s, new_values.at(s)),
+                (Some(s), _) => (s, self.theta.stored(s)),
+                (None, Some(s)) => (self.theta.len() + s, new_values.stored(s)),
                 (None, None) => {
                     return Err(SmootherError::MissingVariable {
                         factor: origin,
@@ -270,7 +278,7 @@ impl Isam2 {
                     });
                 }
             };
-            if factor.key_dims().get(i) != Some(&tangent_dim(value)) {
+            if factor.key_dims().get(i) != Some(&value.dim()) {
                 return Err(SmootherError::TypeMismatch {
                     factor: origin,
                     var,
@@ -295,7 +303,7 @@ impl Isam2 {
                     && self
                         .params
                         .relinearize_threshold
-                        .exceeded(self.theta.at(v), self.delta_of_var(v))
+                        .exceeded(self.theta.stored(v).builtin(), self.delta_of_var(v))
             })
             .collect();
         for f in self.badly_modelled_factors(&marked)? {
@@ -387,13 +395,13 @@ impl Isam2 {
         for &v in &relinearized {
             moved[v] = true;
         }
-        let point_of = |v: usize| -> Value {
+        let point_of = |v: usize| -> Stored {
             if v >= n {
-                *new_values.at(v - n)
+                new_values.stored(v - n).clone()
             } else if moved[v] {
-                retract(self.theta.at(v), self.delta_of_var(v))
+                self.theta.stored(v).retracted(self.delta_of_var(v))
             } else {
-                *self.theta.at(v)
+                self.theta.stored(v).clone()
             }
         };
         let is_free = |v: usize| v >= n || !self.fixed[v];
@@ -405,12 +413,10 @@ impl Isam2 {
             let index = self.factors.len() + i;
             let vars =
                 self.resolve(factor.as_ref(), FactorRef { index, line: None }, new_values)?;
-            let point: Values = factor
-                .keys()
-                .iter()
-                .zip(&vars)
-                .map(|(&k, &v)| (k, point_of(v)))
-                .collect();
+            let mut point = Values::new();
+            for (&k, &v) in factor.keys().iter().zip(&vars) {
+                point.put(k, point_of(v));
+            }
             let slots: Vec<usize> = (0..vars.len()).collect();
             let mut residual = vec![0.0; factor.residual_dim()];
             if let Err(EvalError::WrongType(k)) =
@@ -441,7 +447,7 @@ impl Isam2 {
         } else {
             let mut theta = self.theta.clone();
             for &v in &relinearized {
-                theta.set_at(v, point_of(v));
+                theta.set_stored(v, point_of(v));
             }
             Some(theta)
         };
@@ -487,9 +493,9 @@ impl Isam2 {
         })
     }
 
-    fn push_variable(&mut self, key: VarId, value: Value, fixed: bool) {
-        let dim = tangent_dim(&value);
-        self.theta.insert(key, value);
+    fn push_variable(&mut self, key: Key, value: Stored, fixed: bool) {
+        let dim = value.dim();
+        self.theta.put(key, value);
         self.dims.push(dim);
         let end = self.delta.len() + dim;
         self.delta.resize(end, 0.0);
@@ -513,8 +519,8 @@ impl Isam2 {
         if let Some(theta) = plan.theta {
             self.theta = theta;
         }
-        for (key, value) in new_values.iter() {
-            self.push_variable(key, *value, false);
+        for (slot, key) in new_values.keys().enumerate() {
+            self.push_variable(key, new_values.stored(slot).clone(), false);
         }
         let n = self.theta.len();
         let mut affected = vec![false; n];
@@ -629,7 +635,7 @@ impl Isam2 {
             regularized: eliminated
                 .regularized
                 .iter()
-                .map(|&v| self.theta.key_at(v))
+                .filter_map(|&v| self.theta.key_at(v))
                 .collect(),
             ..UpdateResult::default()
         }
@@ -683,12 +689,27 @@ impl Isam2 {
     /// [`Isam2::update_deferred`]), the cliques on the path from its root to
     /// the clique of `key` are back-substituted for it (on a copy, without
     /// the wildfire cut-off).
-    pub fn estimate_of(&self, key: VarId) -> Option<Value> {
+    ///
+    /// `None` if `key` is unknown or its variable is not a `V`.
+    pub fn estimate_of<V: Variable<D>, const D: usize>(&self, key: impl Into<Key>) -> Option<V> {
         let v = self.theta.slot(key)?;
+        let theta = *self.theta.stored(v).typed::<D, V>()?;
         if self.fixed[v] {
-            return Some(*self.theta.at(v));
+            return Some(theta);
         }
-        Some(retract(self.theta.at(v), &self.current_delta(v)))
+        Some(theta.oplus(&SVector::<f64, D>::from_column_slice(
+            &self.current_delta(v),
+        )))
+    }
+
+    /// [`Isam2::estimate_of`] of a stored value, whatever its type.
+    pub(super) fn estimate_stored(&self, key: Key) -> Option<Stored> {
+        let v = self.theta.slot(key)?;
+        let theta = self.theta.stored(v);
+        if self.fixed[v] {
+            return Some(theta.clone());
+        }
+        Some(theta.retracted(&self.current_delta(v)))
     }
 
     /// The `delta` of free variable `v` that [`Isam2::estimate_of`] uses:
@@ -710,7 +731,7 @@ impl Isam2 {
 
     /// The tangent step `delta` of `key` from its linearisation point, as
     /// of the last back-substitution.
-    pub fn delta_of(&self, key: VarId) -> Option<&[f64]> {
+    pub fn delta_of(&self, key: impl Into<Key>) -> Option<&[f64]> {
         self.theta.slot(key).map(|v| self.delta_of_var(v))
     }
 

@@ -18,10 +18,8 @@ use crate::factor::{GraphFactor, UnaryFactor};
 use crate::factors::{
     Between, PosePrior, RangeBearing2 as RangeBearingResidual, RelativePosition2,
 };
-use crate::values::{L, Values, X};
-use diptych_core::{
-    Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream, Value, VarId,
-};
+use crate::values::{Key, L, Values, X};
+use diptych_core::{Estimate, EstimatorError, Observation, OnlineEstimator, Step, Stream, Value};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::{AnyMotionModel, AnySensorModel, Gaussian, MeasurementModel, compound};
 use nalgebra::{Matrix2, Matrix2x5, Matrix3, Matrix5, Vector2};
@@ -186,7 +184,7 @@ impl Isam2Estimator {
     }
 
     /// The key of the newest pose, `X(k)` after step `k`.
-    pub fn latest_pose_key(&self) -> VarId {
+    pub fn latest_pose_key(&self) -> Key {
         X(self.pose)
     }
 
@@ -265,7 +263,7 @@ impl Isam2Estimator {
             }
             Err(_) => self
                 .isam
-                .add_fixed(X(0), start)
+                .add_fixed(X(0), stream.initial_pose)
                 .map_err(|e| e.to_string())?,
         }
         Ok(Setup {
@@ -277,11 +275,7 @@ impl Isam2Estimator {
 
     fn current_pose(&self) -> Result<Se2, String> {
         self.isam
-            .estimate_of(X(self.pose))
-            .and_then(|v| match v {
-                Value::Pose2(p) => Some(p),
-                _ => None,
-            })
+            .estimate_of::<Se2, 3>(X(self.pose))
             .ok_or_else(|| format!("no estimate of {:?}", X(self.pose)))
     }
 
@@ -326,14 +320,14 @@ impl Isam2Estimator {
         let near: Vec<(u64, Vector2<f64>)> = self
             .landmarks
             .iter()
-            .filter_map(|&id| match self.isam.estimate_of(L(id)) {
-                Some(Value::Point2(l))
-                    if pose.inverse_act(&l).norm() <= 1.2 * setup.max_range + 1.0 =>
-                {
-                    Some((id, l))
-                }
-                _ => None,
-            })
+            .filter_map(
+                |&id| match self.isam.estimate_of::<Vector2<f64>, 2>(L(id)) {
+                    Some(l) if pose.inverse_act(&l).norm() <= 1.2 * setup.max_range + 1.0 => {
+                        Some((id, l))
+                    }
+                    _ => None,
+                },
+            )
             .collect();
         if near.is_empty() {
             return Vec::new();
@@ -401,7 +395,7 @@ impl Isam2Estimator {
     /// `landmarks`, `[x, y, theta, l_x, l_y]`, from the landmarks'
     /// checkpoints in the Bayes tree ([`Isam2::pose_landmark_marginals`]).
     fn pairwise_joints(&mut self, landmarks: &[(u64, Vector2<f64>)]) -> Option<Vec<Matrix5<f64>>> {
-        let keys: Vec<VarId> = landmarks.iter().map(|&(id, _)| L(id)).collect();
+        let keys: Vec<Key> = landmarks.iter().map(|&(id, _)| L(id)).collect();
         let marginals = self
             .isam
             .pose_landmark_marginals(X(self.pose), &keys, &mut self.gating)
@@ -430,7 +424,7 @@ impl Isam2Estimator {
     /// the pose and every landmark ([`Isam2::joint_covariance`]), without
     /// checkpoints: the reference the screened path is tested against.
     fn joints_in_one_walk(&self, landmarks: &[(u64, Vector2<f64>)]) -> Option<Vec<Matrix5<f64>>> {
-        let keys: Vec<VarId> = std::iter::once(X(self.pose))
+        let keys: Vec<Key> = std::iter::once(X(self.pose))
             .chain(landmarks.iter().map(|&(id, _)| L(id)))
             .collect();
         let joint = self.isam.joint_covariance(&keys).ok()?;
@@ -533,11 +527,11 @@ impl Isam2Estimator {
             let Some(id) = self.associate(&setup, &view, obs) else {
                 continue;
             };
-            if !self.landmarks.contains(&id) && values.get(L(id)).is_none() {
+            if !self.landmarks.contains(&id) && !values.contains(L(id)) {
                 let Some(l) = setup.sensing.inverse(&predicted, &obs.z) else {
                     continue;
                 };
-                values.insert(L(id), Value::Point2(l));
+                values.insert(L(id), l).map_err(|e| e.to_string())?;
                 new_landmarks.push(id);
             }
             factors.push(sensor_factor(&setup.sensing, k, id, &obs.z));
@@ -583,14 +577,13 @@ impl OnlineEstimator for Isam2Estimator {
 
     fn estimate(&self) -> Estimate {
         let values = self.isam.calculate_estimate();
-        let trajectory = (0..=self.pose).filter_map(|i| values.pose2(X(i))).collect();
+        let trajectory = (0..=self.pose)
+            .filter_map(|i| values.get::<Se2, 3>(X(i)).copied())
+            .collect();
         let landmarks: Vec<(u64, Vector2<f64>)> = self
             .landmarks
             .iter()
-            .filter_map(|&id| match values.get(L(id)) {
-                Some(Value::Point2(p)) => Some((id, *p)),
-                _ => None,
-            })
+            .filter_map(|&id| Some((id, *values.get::<Vector2<f64>, 2>(L(id))?)))
             .collect();
         let pose_covariance = self.latest_pose_covariance();
         let landmark_covariances = self

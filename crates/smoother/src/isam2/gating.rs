@@ -39,7 +39,7 @@ use super::Isam2Error;
 use super::engine::Isam2;
 use super::tree::{Clique, NONE};
 use crate::error::SmootherError;
-use diptych_core::VarId;
+use crate::values::Key;
 use nalgebra::DMatrix;
 use std::collections::HashMap;
 
@@ -214,11 +214,11 @@ impl Isam2 {
     /// up to rounding. Errors: a key without a clique (unknown or fixed).
     pub fn pose_landmark_marginals(
         &self,
-        pose: VarId,
-        keys: &[VarId],
+        pose: Key,
+        keys: &[Key],
         cache: &mut GatingCache,
     ) -> Result<PoseMarginals, Isam2Error> {
-        let slot = |key: VarId| match self.theta.slot(key) {
+        let slot = |key: Key| match self.theta.slot(key) {
             Some(v) if !self.fixed[v] && self.tree.var_clique[v] != NONE => Ok(v),
             _ => Err(Isam2Error::from(SmootherError::UnknownVariable(key))),
         };
@@ -372,8 +372,8 @@ impl Isam2 {
     /// per key, when the pose is not a frontal variable of a root.
     fn pose_marginals_by_joint(
         &self,
-        pose: VarId,
-        keys: &[VarId],
+        pose: Key,
+        keys: &[Key],
     ) -> Result<PoseMarginals, Isam2Error> {
         let pose_cov = self.marginal_covariance(pose)?;
         let dp = pose_cov.nrows();

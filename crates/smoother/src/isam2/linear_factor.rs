@@ -383,7 +383,9 @@ mod tests {
     fn assigning_new_numbers_equals_linearising_afresh() {
         let (factor, values) = between();
         let mut moved = values.clone();
-        moved.insert(VarId::Pose(1), Value::Pose2(Se2::new(1.1, 0.3, 0.2)));
+        moved
+            .insert(VarId::Pose(1), Se2::new(1.1, 0.3, 0.2))
+            .expect("finite");
         for (factorization, len) in [(Factorization::Cholesky, 6 * 7), (Factorization::Qr, 3 * 7)] {
             let mut linear =
                 linearized(factor.as_ref(), &values, [true, true], factorization).expect("free");

@@ -21,7 +21,8 @@
 use super::Isam2Error;
 use super::engine::Isam2;
 use crate::error::SmootherError;
-use diptych_core::{Value, VarId};
+use crate::values::Key;
+use diptych_core::Value;
 use diptych_geometry::{LieGroup, Se2, Se3};
 use nalgebra::{DMatrix, SVector};
 use std::collections::HashMap;
@@ -69,8 +70,8 @@ fn offsets_of(vars: &[usize], dims: &[usize]) -> Vec<usize> {
 impl Isam2 {
     /// The marginal covariance of `key` (tangent dimension square), in the
     /// right tangent at its linearisation point.
-    pub fn marginal_covariance(&self, key: VarId) -> Result<DMatrix<f64>, Isam2Error> {
-        self.joint_covariance(&[key])
+    pub fn marginal_covariance(&self, key: impl Into<Key>) -> Result<DMatrix<f64>, Isam2Error> {
+        self.joint_covariance(&[key.into()])
     }
 
     /// The marginal covariance of `key` in the right tangent at its current
@@ -81,7 +82,11 @@ impl Isam2 {
     /// for small `eta ~ N(0, P)`, so at the estimate it is
     /// `Jr(delta) P Jr(delta)^T` (first order; a point's is `P`). `delta` is
     /// the one [`Isam2::estimate_of`] uses.
-    pub fn marginal_covariance_at_estimate(&self, key: VarId) -> Result<DMatrix<f64>, Isam2Error> {
+    pub fn marginal_covariance_at_estimate(
+        &self,
+        key: impl Into<Key>,
+    ) -> Result<DMatrix<f64>, Isam2Error> {
+        let key = key.into();
         let cov = self.marginal_covariance(key)?;
         Ok(self.covariance_at_estimate(key, cov))
     }
@@ -90,24 +95,26 @@ impl Isam2 {
     /// linearisation point (as [`Isam2::marginal_covariance`] gives it),
     /// moved to the right tangent at its estimate (see
     /// [`Isam2::marginal_covariance_at_estimate`]). Unchanged for a point,
-    /// a fixed or an unknown variable.
-    pub fn covariance_at_estimate(&self, key: VarId, cov: DMatrix<f64>) -> DMatrix<f64> {
+    /// a fixed or an unknown variable, and for a variable of a user type,
+    /// whose retraction's Jacobian the estimator does not know (its
+    /// covariance stays in the tangent at the linearisation point).
+    pub fn covariance_at_estimate(&self, key: impl Into<Key>, cov: DMatrix<f64>) -> DMatrix<f64> {
         let Some(v) = self.theta.slot(key).filter(|&v| !self.fixed[v]) else {
             return cov;
         };
         let delta = self.current_delta(v);
-        let jacobian = match self.theta.at(v) {
-            Value::Pose2(_) => DMatrix::from_column_slice(
+        let jacobian = match self.theta.stored(v).builtin() {
+            Some(Value::Pose2(_)) => DMatrix::from_column_slice(
                 3,
                 3,
                 Se2::right_jacobian(&SVector::<f64, 3>::from_column_slice(&delta)).as_slice(),
             ),
-            Value::Pose3(_) => DMatrix::from_column_slice(
+            Some(Value::Pose3(_)) => DMatrix::from_column_slice(
                 6,
                 6,
                 Se3::right_jacobian(&SVector::<f64, 6>::from_column_slice(&delta)).as_slice(),
             ),
-            Value::Point2(_) | Value::Point3(_) => return cov,
+            Some(Value::Point2(_) | Value::Point3(_)) | None => return cov,
         };
         &jacobian * cov * jacobian.transpose()
     }
@@ -115,16 +122,20 @@ impl Isam2 {
     /// The joint marginal covariance of `k1` and `k2`, stacked `[k1, k2]`.
     pub fn joint_marginal_covariance(
         &self,
-        k1: VarId,
-        k2: VarId,
+        k1: impl Into<Key>,
+        k2: impl Into<Key>,
     ) -> Result<DMatrix<f64>, Isam2Error> {
-        self.joint_covariance(&[k1, k2])
+        self.joint_covariance(&[k1.into(), k2.into()])
     }
 
     /// The joint marginal covariance of `keys`, stacked in `keys` order.
-    pub fn joint_covariance(&self, keys: &[VarId]) -> Result<DMatrix<f64>, Isam2Error> {
+    pub fn joint_covariance<K: Copy + Into<Key>>(
+        &self,
+        keys: &[K],
+    ) -> Result<DMatrix<f64>, Isam2Error> {
         let mut targets = Vec::with_capacity(keys.len());
         for &key in keys {
+            let key = key.into();
             match self.theta.slot(key) {
                 Some(v) if !self.fixed[v] && self.tree.var_clique[v] != super::tree::NONE => {
                     targets.push(v)

@@ -78,8 +78,8 @@ pub use gating::{GatingCache, PoseMarginals};
 pub use replay::{ReplayOptions, ReplayReport, ReplayStep, replay_graph, replay_graph_with};
 
 use crate::error::SmootherError;
-use crate::values::Symbol;
-use diptych_core::{Value, VarId};
+use crate::values::Key;
+use diptych_core::Value;
 use serde::{Deserialize, Serialize};
 
 /// When a variable is relinearised: its `delta` (tangent of the current
@@ -100,18 +100,25 @@ pub enum RelinearizeThreshold {
         point2: [f64; 2],
         /// Spatial points.
         point3: [f64; 3],
+        /// Every component of every variable of a user type (default 0:
+        /// relinearised at every check where it moved).
+        #[serde(default)]
+        user: f64,
     },
 }
 
 impl RelinearizeThreshold {
-    /// Whether `delta` of a variable with value `value` calls for relinearisation.
-    pub fn exceeded(&self, value: &Value, delta: &[f64]) -> bool {
-        let per_type: &[f64] = match (self, value) {
-            (Self::Uniform(t), _) => return delta.iter().any(|d| d.abs() >= *t),
-            (Self::PerType { pose2, .. }, Value::Pose2(_)) => pose2,
-            (Self::PerType { pose3, .. }, Value::Pose3(_)) => pose3,
-            (Self::PerType { point2, .. }, Value::Point2(_)) => point2,
-            (Self::PerType { point3, .. }, Value::Point3(_)) => point3,
+    /// Whether `delta` of a variable calls for relinearisation; `builtin`
+    /// is its value if it has a built-in type, `None` for a user type.
+    pub fn exceeded(&self, builtin: Option<&Value>, delta: &[f64]) -> bool {
+        let per_type: &[f64] = match (self, builtin) {
+            (Self::Uniform(t), _) | (Self::PerType { user: t, .. }, None) => {
+                return delta.iter().any(|d| d.abs() >= *t);
+            }
+            (Self::PerType { pose2, .. }, Some(Value::Pose2(_))) => pose2,
+            (Self::PerType { pose3, .. }, Some(Value::Pose3(_))) => pose3,
+            (Self::PerType { point2, .. }, Some(Value::Point2(_))) => point2,
+            (Self::PerType { point3, .. }, Some(Value::Point3(_))) => point3,
         };
         delta.iter().zip(per_type).any(|(d, t)| d.abs() >= *t)
     }
@@ -242,7 +249,7 @@ pub struct UpdateResult {
     pub cliques: usize,
     /// Variables with a direction nothing constrains, held by a unit
     /// information about their linearisation point (see the module docs).
-    pub regularized: Vec<VarId>,
+    pub regularized: Vec<Key>,
 }
 
 /// Why an iSAM2 operation failed. A failed update leaves the estimator as
@@ -252,17 +259,7 @@ pub enum Isam2Error {
     /// A factor or value problem shared with the batch smoother.
     #[error(transparent)]
     Smoother(#[from] SmootherError),
-    /// A new value was given for a variable the estimator already has.
-    #[error("{0:?} already has a value")]
-    VariableExists(VarId),
     /// A factor index to remove does not name a current factor.
     #[error("factor #{0} is not a current factor (never added, or already removed)")]
     UnknownFactor(usize),
-    /// A new value is a user-defined variable type, which only the batch
-    /// smoother supports; iSAM2 holds the built-in SE2, SE3, Point2 and
-    /// Point3 variables.
-    #[error(
-        "{0} is a user-defined variable: iSAM2 supports only the built-in variable types (the batch smoother takes any)"
-    )]
-    UserVariable(Symbol),
 }

@@ -23,7 +23,7 @@ use crate::error::{FactorRef, SmootherError};
 use crate::factor::GraphFactor;
 use crate::factors::from_kind;
 use crate::problem::Problem;
-use crate::values::Values;
+use crate::values::{Stored, Values};
 use diptych_core::{FactorKind, PoseGraph, Value, VarId};
 use diptych_geometry::LieGroup;
 use nalgebra::Vector2;
@@ -163,7 +163,9 @@ fn endpoints(kind: &FactorKind) -> Vec<VarId> {
 
 /// The value of `key` known so far: new this step, or estimated.
 fn current(isam: &Isam2, fresh: &Values, key: VarId) -> Option<Value> {
-    fresh.get(key).copied().or_else(|| isam.estimate_of(key))
+    fresh
+        .value(key)
+        .or_else(|| isam.estimate_stored(key.into())?.builtin().copied())
 }
 
 /// The other pose of a between factor on `pose`, and whether `pose` is its
@@ -187,19 +189,21 @@ fn link(kind: &FactorKind, pose: VarId) -> Option<(VarId, bool)> {
 /// The pose at the far end of between factor `kind` from the current
 /// estimate of `other` (`forward` when `other` is the factor's `from`).
 fn chained(isam: &Isam2, kind: &FactorKind, other: VarId, forward: bool) -> Option<Value> {
-    Some(match (isam.estimate_of(other)?, kind) {
-        (Value::Pose2(o), FactorKind::Between2 { z, .. }) => Value::Pose2(if forward {
-            o.compose(z)
-        } else {
-            o.compose(&z.inverse())
-        }),
-        (Value::Pose3(o), FactorKind::Between3 { z, .. }) => Value::Pose3(if forward {
-            o.compose(z)
-        } else {
-            o.compose(&z.inverse())
-        }),
-        _ => return None,
-    })
+    Some(
+        match (*isam.estimate_stored(other.into())?.builtin()?, kind) {
+            (Value::Pose2(o), FactorKind::Between2 { z, .. }) => Value::Pose2(if forward {
+                o.compose(z)
+            } else {
+                o.compose(&z.inverse())
+            }),
+            (Value::Pose3(o), FactorKind::Between3 { z, .. }) => Value::Pose3(if forward {
+                o.compose(z)
+            } else {
+                o.compose(&z.inverse())
+            }),
+            _ => return None,
+        },
+    )
 }
 
 /// A landmark initialised from a measurement of it.
@@ -247,15 +251,16 @@ impl Replay<'_> {
     ) -> Result<(), Isam2Error> {
         if self.held.contains(&key) {
             let file = self.graph.values.get(&key).copied().unwrap_or(value);
-            self.isam.add_fixed(key, file)
+            self.isam
+                .add_fixed_stored(key.into(), Stored::Builtin(file))
         } else {
-            fresh.insert(key, value);
+            fresh.put(key.into(), Stored::Builtin(value));
             Ok(())
         }
     }
 
     fn present(&self, fresh: &Values, key: VarId) -> bool {
-        fresh.get(key).is_some() || self.isam.linearization_point().slot(key).is_some()
+        fresh.contains(key) || self.isam.linearization_point().contains(key)
     }
 
     fn step(
@@ -276,7 +281,7 @@ impl Replay<'_> {
                 chained(&self.isam, &graph.factors[i].kind, other, forward)
             })
             .or_else(|| graph.values.get(&pose).copied())
-            .ok_or(SmootherError::UnknownVariable(pose))?;
+            .ok_or(SmootherError::UnknownVariable(pose.into()))?;
         self.introduce(&mut fresh, pose, start)?;
         let mut factors: Vec<Box<dyn GraphFactor>> = Vec::with_capacity(factor_indices.len());
         for &i in factor_indices {
@@ -285,7 +290,7 @@ impl Replay<'_> {
                 if !self.present(&fresh, key) {
                     let value = inverted(&self.isam, &fresh, kind)
                         .or_else(|| graph.values.get(&key).copied())
-                        .ok_or(SmootherError::UnknownVariable(key))?;
+                        .ok_or(SmootherError::UnknownVariable(key.into()))?;
                     self.introduce(&mut fresh, key, value)?;
                 }
             }
@@ -365,7 +370,7 @@ pub fn replay_graph_with(
         report.relinearized_total += result.variables_relinearized;
         report.cliques_reeliminated_total += result.cliques_reeliminated;
         report.variables_reeliminated_total += result.variables_reeliminated;
-        regularized.extend(result.regularized.iter().copied());
+        regularized.extend(result.regularized.iter().filter_map(|k| k.var_id()));
         let cost = if options.step_costs {
             Some(replay.isam.cost()?)
         } else {

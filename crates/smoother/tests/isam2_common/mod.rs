@@ -7,8 +7,7 @@ use diptych_core::{FactorKind, Value, VarId};
 use diptych_geometry::{LieGroup, Se2};
 use diptych_smoother::factors::from_kind;
 use diptych_smoother::isam2::Isam2;
-use diptych_smoother::values::{retract, tangent_dim};
-use diptych_smoother::{GraphFactor, L, Values, X};
+use diptych_smoother::{GraphFactor, Values};
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
 
 /// SplitMix64: a small seeded generator, enough for test worlds.
@@ -104,15 +103,15 @@ pub fn random_world(seed: u64, poses: usize, loop_rate: f64, landmarks: usize) -
         let mut factors = Vec::new();
         if k == 0 {
             factors.push(FactorKind::Prior2 {
-                var: X(0),
+                var: VarId::Pose(0),
                 z: truth[0],
                 information: information([0.01, 0.01, 0.01]),
             });
         } else {
             let z = noisy_between(&mut rng, &truth[k - 1], &truth[k], ODOMETRY_SIGMAS);
             factors.push(FactorKind::Between2 {
-                from: X(k as u64 - 1),
-                to: X(k as u64),
+                from: VarId::Pose(k as u64 - 1),
+                to: VarId::Pose(k as u64),
                 z,
                 information: odometry_information,
             });
@@ -120,8 +119,8 @@ pub fn random_world(seed: u64, poses: usize, loop_rate: f64, landmarks: usize) -
                 let j = (rng.next_u64() as usize) % (k - 2);
                 let z = noisy_between(&mut rng, &truth[j], &truth[k], ODOMETRY_SIGMAS);
                 factors.push(FactorKind::Between2 {
-                    from: X(j as u64),
-                    to: X(k as u64),
+                    from: VarId::Pose(j as u64),
+                    to: VarId::Pose(k as u64),
                     z,
                     information: odometry_information,
                 });
@@ -133,8 +132,8 @@ pub fn random_world(seed: u64, poses: usize, loop_rate: f64, landmarks: usize) -
                 let range = q.norm() + RANGE_BEARING_SIGMAS[0] * rng.normal();
                 let bearing = q.y.atan2(q.x) + RANGE_BEARING_SIGMAS[1] * rng.normal();
                 factors.push(FactorKind::RangeBearing2 {
-                    pose: X(k as u64),
-                    landmark: L(id as u64),
+                    pose: VarId::Pose(k as u64),
+                    landmark: VarId::Landmark(id as u64),
                     range,
                     bearing,
                     information: rb_information,
@@ -153,7 +152,12 @@ pub fn random_world(seed: u64, poses: usize, loop_rate: f64, landmarks: usize) -
 
 /// The keys of a factor.
 pub fn keys_of(kind: &FactorKind) -> Vec<VarId> {
-    from_kind(kind, None).expect("valid factor").keys().to_vec()
+    from_kind(kind, None)
+        .expect("valid factor")
+        .keys()
+        .iter()
+        .map(|k| k.var_id().expect("a pose or a landmark"))
+        .collect()
 }
 
 /// The initial value of a variable that `kind` introduces, from the
@@ -195,10 +199,10 @@ pub fn feed(isam: &mut Isam2, factors: &[FactorKind]) -> Vec<usize> {
     let mut fresh = Values::new();
     for kind in factors {
         for key in keys_of(kind) {
-            if isam.estimate_of(key).is_none() && fresh.get(key).is_none() {
-                let lookup = |k: VarId| fresh.get(k).copied().or_else(|| isam.estimate_of(k));
+            if estimate_value(isam, key).is_none() && !fresh.contains(key) {
+                let lookup = |k: VarId| fresh.value(k).or_else(|| estimate_value(isam, k));
                 let value = initial_value(kind, key, &lookup).expect("an initial value");
-                fresh.insert(key, value);
+                fresh.extend([(key, value)]);
             }
         }
     }
@@ -218,8 +222,8 @@ pub fn dense_system(
     values: &Values,
 ) -> (DMatrix<f64>, DVector<f64>, Vec<usize>) {
     let mut offsets = vec![0];
-    for (_, v) in values.iter() {
-        offsets.push(offsets[offsets.len() - 1] + tangent_dim(v));
+    for s in 0..values.len() {
+        offsets.push(offsets[offsets.len() - 1] + values.dim_at(s).expect("a slot"));
     }
     let n = offsets[offsets.len() - 1];
     let mut h = DMatrix::zeros(n, n);
@@ -258,19 +262,20 @@ pub fn dense_system(
 
 /// `values (+) dx` over every variable, `dx` stacked in slot order.
 pub fn retract_all(values: &Values, dx: &DVector<f64>, offsets: &[usize]) -> Values {
-    values
-        .iter()
-        .enumerate()
-        .map(|(s, (k, v))| {
-            (
-                k,
-                retract(
-                    v,
-                    dx.rows(offsets[s], offsets[s + 1] - offsets[s]).as_slice(),
-                ),
-            )
-        })
-        .collect()
+    let mut out = values.clone();
+    for s in 0..values.len() {
+        let d = dx.rows(offsets[s], offsets[s + 1] - offsets[s]);
+        let key = values.key_at(s).expect("a slot");
+        match values.value(key).expect("a built-in value") {
+            Value::Pose2(p) => {
+                out.insert(key, p.retract(&Vector3::from_column_slice(d.as_slice())))
+            }
+            Value::Point2(p) => out.insert(key, p + Vector2::from_column_slice(d.as_slice())),
+            other => panic!("{other:?} is not planar"),
+        }
+        .expect("finite");
+    }
+    out
 }
 
 /// One Gauss-Newton step of `factors` from `values` (dense solve).
@@ -283,14 +288,25 @@ pub fn gauss_newton_step(factors: &[FactorKind], values: &Values) -> Values {
 /// Largest tangent difference `Log(a^-1 b)` (poses) or `b - a` (points)
 /// between two stores over the keys of `a`.
 pub fn max_difference(a: &Values, b: &Values) -> f64 {
-    a.iter()
-        .map(|(k, va)| {
-            let vb = b.get(k).unwrap_or_else(|| panic!("{k:?} missing"));
-            match (va, vb) {
+    a.keys()
+        .map(|k| {
+            let va = a
+                .value(k)
+                .unwrap_or_else(|| panic!("{k:?} is not built-in"));
+            let vb = b.value(k).unwrap_or_else(|| panic!("{k:?} missing"));
+            match (&va, &vb) {
                 (Value::Pose2(p), Value::Pose2(q)) => p.between(q).log().amax(),
                 (Value::Point2(p), Value::Point2(q)) => (q - p).amax(),
                 _ => panic!("type change of {k:?}"),
             }
         })
         .fold(0.0, f64::max)
+}
+
+/// The current estimate of a pose-graph variable as data.
+pub fn estimate_value(isam: &Isam2, key: VarId) -> Option<Value> {
+    match key {
+        VarId::Pose(_) => isam.estimate_of::<Se2, 3>(key).map(Value::Pose2),
+        VarId::Landmark(_) => isam.estimate_of::<Vector2<f64>, 2>(key).map(Value::Point2),
+    }
 }
