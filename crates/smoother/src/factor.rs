@@ -1,11 +1,12 @@
 //! Factors: a residual function, a Gaussian noise model and an optional
 //! robust kernel, kept separate.
 //!
-//! Authors write a typed residual ([`UnaryResidual`] or [`BinaryResidual`])
-//! with a fixed residual size `R` and analytic Jacobians with respect to the
-//! right perturbation of each variable (see [`crate::values`]). Wrapping it in
-//! a [`UnaryFactor`] or [`BinaryFactor`] with its noise gives a
-//! [`GraphFactor`], the object-safe form the graph and the solvers use.
+//! Authors write a typed residual ([`UnaryResidual`], [`BinaryResidual`],
+//! or [`NaryResidual`] for any number of variables) with a fixed residual
+//! size `R` and analytic Jacobians with respect to the right perturbation
+//! of each variable (see [`crate::values`]). Wrapping it in a
+//! [`UnaryFactor`], [`BinaryFactor`] or [`NaryFactor`] with its noise gives
+//! a [`GraphFactor`], the object-safe form the graph and the solvers use.
 //!
 //! A factor names its variables by [`Key`], whatever their types (see
 //! [`crate::values`]), and is added with [`crate::Problem::add_factor`] or
@@ -300,5 +301,218 @@ impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: us
     }
     fn is_absolute(&self) -> bool {
         self.residual.fixes_gauge()
+    }
+}
+
+/// A residual on any number of variables, of any types, with `R`
+/// components: what [`UnaryResidual`] and [`BinaryResidual`] are for one
+/// and two, without writing the object-safe [`GraphFactor`] by hand.
+/// Wrapped in an [`NaryFactor`], which names the variables and their
+/// types.
+///
+/// [`NaryResidual::evaluate`] reads the variable at position `i` (in the
+/// order the factor names them) with [`Vars::get`] and writes its
+/// Jacobian `d r(x_i (+) d) / d d` at `d = 0` with [`Jacobians::set`]; a
+/// block it does not set is zero.
+pub trait NaryResidual<const R: usize>: Send + Sync + std::fmt::Debug {
+    /// The residual at `vars`, and, when `jacobians` is given, its
+    /// Jacobian block for each variable.
+    fn evaluate(
+        &self,
+        vars: &Vars<'_>,
+        jacobians: Option<&mut Jacobians<'_, R>>,
+    ) -> Result<SVector<f64, R>, EvalError>;
+    /// Whether the residual fixes the gauge of its part of the graph (see
+    /// [`BinaryResidual::fixes_gauge`]). Default: `false`.
+    fn fixes_gauge(&self) -> bool {
+        false
+    }
+}
+
+/// The variables of an [`NaryFactor`] being evaluated, by position.
+#[derive(Clone, Copy)]
+pub struct Vars<'a> {
+    values: &'a Values,
+    slots: &'a [usize],
+}
+
+impl<'a> Vars<'a> {
+    /// The variable at `position` as a `V`; [`EvalError::WrongType`] if it
+    /// has another type.
+    pub fn get<V: Variable<D>, const D: usize>(&self, position: usize) -> Result<&'a V, EvalError> {
+        typed::<D, V>(self.values, self.slots, position)
+    }
+    /// Number of variables.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+    /// Whether the factor has no variable.
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+}
+
+/// Where an [`NaryResidual`] writes its Jacobian blocks: `R` rows, one
+/// block of columns per variable in position order, column-major.
+pub struct Jacobians<'a, const R: usize> {
+    buffer: &'a mut [f64],
+    dims: &'a [usize],
+}
+
+impl<const R: usize> Jacobians<'_, R> {
+    /// Sets the Jacobian block of the variable at `position`;
+    /// [`EvalError::WrongType`] if that variable's tangent dimension is not
+    /// `D`.
+    pub fn set<const D: usize>(
+        &mut self,
+        position: usize,
+        block: &SMatrix<f64, R, D>,
+    ) -> Result<(), EvalError> {
+        if self.dims.get(position) != Some(&D) {
+            return Err(EvalError::WrongType(position));
+        }
+        let start = R * self.dims[..position].iter().sum::<usize>();
+        self.buffer[start..start + R * D].copy_from_slice(block.as_slice());
+        Ok(())
+    }
+}
+
+/// An [`NaryResidual`] on the variables named by [`NaryFactor::with`],
+/// with its noise and optional kernel.
+///
+/// ```
+/// use diptych_smoother::factor::{EvalError, Jacobians, NaryFactor, NaryResidual, Vars};
+/// use diptych_smoother::{GraphFactor, L, Values, X};
+/// use diptych_geometry::{LieGroup, Se2};
+/// use diptych_models::Gaussian;
+/// use nalgebra::{Matrix1x2, Matrix1x3, Vector1, Vector2};
+///
+/// /// The distance from a planar pose to a landmark, `r = |l - t| - z`.
+/// #[derive(Debug)]
+/// struct Distance(f64);
+///
+/// impl NaryResidual<1> for Distance {
+///     fn evaluate(
+///         &self,
+///         vars: &Vars<'_>,
+///         jacobians: Option<&mut Jacobians<'_, 1>>,
+///     ) -> Result<Vector1<f64>, EvalError> {
+///         let pose = vars.get::<Se2, 3>(0)?;
+///         let landmark = vars.get::<Vector2<f64>, 2>(1)?;
+///         let d = landmark - pose.translation;
+///         let u = d / d.norm();
+///         if let Some(j) = jacobians {
+///             // t moves by R [dx, dy]; l by its own delta.
+///             let g = -u.transpose() * pose.rotation.matrix();
+///             j.set(0, &Matrix1x3::new(g[0], g[1], 0.0))?;
+///             j.set(1, &Matrix1x2::new(u.x, u.y))?;
+///         }
+///         Ok(Vector1::new(d.norm() - self.0))
+///     }
+/// }
+///
+/// let factor = NaryFactor::new(Distance(2.0), Gaussian::from_sigmas([0.1]).unwrap())
+///     .with::<Se2, 3>(X(0))
+///     .with::<Vector2<f64>, 2>(L(0));
+/// assert_eq!(factor.keys(), &[X(0), L(0)]);
+/// let mut values = Values::new();
+/// values.insert(X(0), Se2::identity())?;
+/// values.insert(L(0), Vector2::new(3.0, 0.0))?;
+/// let mut r = [0.0];
+/// factor.whitened_residual(&values, &[0, 1], &mut r).unwrap();
+/// assert!((r[0] - 10.0).abs() < 1e-12); // (3 - 2) / 0.1
+/// # Ok::<(), diptych_smoother::SmootherError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct NaryFactor<T, const R: usize> {
+    keys: Vec<Key>,
+    dims: Vec<usize>,
+    residual: T,
+    /// The noise's upper-triangular square-root information `R`.
+    sqrt_information: SMatrix<f64, R, R>,
+    kernel: Option<RobustKernel>,
+}
+
+impl<T: NaryResidual<R>, const R: usize> NaryFactor<T, R> {
+    /// A factor of `residual` under `noise`, on no variable yet.
+    pub fn new(residual: T, noise: Gaussian<R>) -> Self {
+        Self {
+            keys: Vec::new(),
+            dims: Vec::new(),
+            residual,
+            sqrt_information: *noise.sqrt_information(),
+            kernel: None,
+        }
+    }
+    /// The same factor with `key`, a variable of type `V`, at the next
+    /// position.
+    pub fn with<V: Variable<D>, const D: usize>(mut self, key: impl Into<Key>) -> Self {
+        self.keys.push(key.into());
+        self.dims.push(D);
+        self
+    }
+    /// The same factor under a robust kernel.
+    pub fn with_kernel(mut self, kernel: RobustKernel) -> Self {
+        self.kernel = Some(kernel);
+        self
+    }
+    /// The residual function.
+    pub fn residual_fn(&self) -> &T {
+        &self.residual
+    }
+
+    /// Whitens `r` in place.
+    fn whiten(&self, r: &SVector<f64, R>, out: &mut [f64]) {
+        out.copy_from_slice((self.sqrt_information * r).as_slice());
+    }
+}
+
+impl<T: NaryResidual<R>, const R: usize> GraphFactor for NaryFactor<T, R> {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn key_dims(&self) -> &[usize] {
+        &self.dims
+    }
+    fn residual_dim(&self) -> usize {
+        R
+    }
+    fn kernel(&self) -> Option<&RobustKernel> {
+        self.kernel.as_ref()
+    }
+    fn whitened_residual(
+        &self,
+        values: &Values,
+        slots: &[usize],
+        residual: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let r = self.residual.evaluate(&Vars { values, slots }, None)?;
+        self.whiten(&r, residual);
+        Ok(())
+    }
+    fn linearize(
+        &self,
+        values: &Values,
+        slots: &[usize],
+        residual: &mut [f64],
+        jacobian: &mut [f64],
+    ) -> Result<(), EvalError> {
+        jacobian.fill(0.0);
+        let mut blocks = Jacobians::<R> {
+            buffer: jacobian,
+            dims: &self.dims,
+        };
+        let r = self
+            .residual
+            .evaluate(&Vars { values, slots }, Some(&mut blocks))?;
+        self.whiten(&r, residual);
+        for column in jacobian.chunks_exact_mut(R) {
+            let c = SVector::<f64, R>::from_column_slice(column);
+            column.copy_from_slice((self.sqrt_information * c).as_slice());
+        }
+        Ok(())
+    }
+    fn is_absolute(&self) -> bool {
+        self.keys.len() == 1 || self.residual.fixes_gauge()
     }
 }

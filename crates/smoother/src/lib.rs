@@ -27,13 +27,16 @@ pub mod isam2;
 pub mod kernel;
 pub mod linear;
 pub mod marginals;
+pub mod prelude;
 pub mod problem;
 pub mod solver;
 mod system;
 pub mod values;
 
 pub use error::{FactorRef, SmootherError};
-pub use factor::{BinaryFactor, BinaryResidual, GraphFactor, UnaryFactor, UnaryResidual};
+pub use factor::{
+    BinaryFactor, BinaryResidual, GraphFactor, NaryFactor, NaryResidual, UnaryFactor, UnaryResidual,
+};
 pub use init::{InitChoice, InitStrategy, initialise};
 pub use kernel::RobustKernel;
 pub use linear::{LeastSquaresSolver, LinearSolver, LinearSolverKind, SolverBackend, SparseQr};

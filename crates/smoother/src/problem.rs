@@ -14,6 +14,24 @@ use diptych_models::NoiseError;
 /// robust losses of factors with a kernel); variables held fixed, including
 /// any gauge anchor a solver adds, contribute no term. `chi2 = 2 * cost` is
 /// g2o's convention.
+///
+/// ```
+/// use diptych_smoother::prelude::*;
+/// use diptych_geometry::{LieGroup, Se2};
+/// use diptych_models::Gaussian;
+///
+/// let mut values = Values::new();
+/// values.insert(X(0), Se2::new(0.5, 0.0, 0.0))?;
+/// let mut problem = Problem::new(values);
+/// let noise = Gaussian::from_sigmas([0.5, 0.5, 0.5]).unwrap();
+/// problem.add_factor(Box::new(UnaryFactor::new(X(0), PosePrior::new(Se2::identity()), noise)))?;
+/// // 0.5 * (0.5 / 0.5)^2
+/// assert!((problem.cost()? - 0.5).abs() < 1e-12);
+/// // A factor on a variable the problem does not have is refused.
+/// let odometry = BinaryFactor::new(X(0), X(1), Between::new(Se2::identity()), noise);
+/// assert!(problem.add_factor(Box::new(odometry)).is_err());
+/// # Ok::<(), SmootherError>(())
+/// ```
 #[derive(Debug, Default)]
 pub struct Problem {
     pub(crate) values: Values,

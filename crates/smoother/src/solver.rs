@@ -254,7 +254,33 @@ fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
-/// Solves `problem` in place with `options`.
+/// Solves `problem` in place with `options`: on success the problem holds
+/// the solution (and the gauge anchors the solve used, for
+/// [`crate::marginal_covariances`]).
+///
+/// ```
+/// use diptych_smoother::prelude::*;
+/// use diptych_geometry::{LieGroup, Se2};
+/// use diptych_models::Gaussian;
+///
+/// // Three poses a metre apart, guessed badly, with a prior and odometry.
+/// let mut values = Values::new();
+/// for i in 0..3 {
+///     values.insert(X(i), Se2::new(1.3 * i as f64, 0.2, 0.1))?;
+/// }
+/// let mut problem = Problem::new(values);
+/// let noise = Gaussian::from_sigmas([0.1, 0.1, 0.05]).unwrap();
+/// problem.add_factor(Box::new(UnaryFactor::new(X(0), PosePrior::new(Se2::identity()), noise)))?;
+/// for i in 0..2 {
+///     let step = Between::new(Se2::new(1.0, 0.0, 0.0));
+///     problem.add_factor(Box::new(BinaryFactor::new(X(i), X(i + 1), step, noise)))?;
+/// }
+/// let report = optimize(&mut problem, &SolverOptions::default())?;
+/// assert!(report.converged && report.final_cost < 1e-12);
+/// let last = problem.values().get::<Se2, 3>(X(2)).unwrap();
+/// assert!((last.x() - 2.0).abs() < 1e-6 && last.y().abs() < 1e-6);
+/// # Ok::<(), SmootherError>(())
+/// ```
 pub fn optimize(
     problem: &mut Problem,
     options: &SolverOptions,

@@ -125,6 +125,33 @@ impl Isam2 {
     /// removes the factors `remove_factor_indices`, and updates the Bayes
     /// tree and the estimate (GTSAM's `ISAM2::update` followed by a
     /// back-substitution). On error nothing changes.
+    ///
+    /// New variables may be of any [`Variable`] type; `new_values` holds
+    /// their initial values.
+    ///
+    /// ```
+    /// use diptych_smoother::prelude::*;
+    /// use diptych_geometry::{LieGroup, Se2};
+    /// use diptych_models::Gaussian;
+    ///
+    /// let noise = Gaussian::from_sigmas([0.1, 0.1, 0.05]).unwrap();
+    /// let mut isam = Isam2::new(Isam2Params::default());
+    /// // Step 0: the first pose and its prior.
+    /// let mut first = Values::new();
+    /// first.insert(X(0), Se2::new(0.1, -0.1, 0.0))?;
+    /// let prior = UnaryFactor::new(X(0), PosePrior::new(Se2::identity()), noise);
+    /// isam.update(vec![Box::new(prior)], &first, &[])?;
+    /// // Step 1: a new pose, guessed, and the odometry that reaches it.
+    /// let mut next = Values::new();
+    /// next.insert(X(1), Se2::new(1.2, 0.1, 0.0))?;
+    /// let odometry = BinaryFactor::new(X(0), X(1), Between::new(Se2::new(1.0, 0.0, 0.0)), noise);
+    /// let result = isam.update(vec![Box::new(odometry)], &next, &[])?;
+    /// assert_eq!(result.new_factor_indices, vec![1]);
+    /// // Headings zero: the residuals are linear and one step is exact.
+    /// let x1 = isam.estimate_of::<Se2, 3>(X(1)).unwrap();
+    /// assert!((x1.x() - 1.0).abs() < 1e-9 && x1.y().abs() < 1e-9);
+    /// # Ok::<(), Isam2Error>(())
+    /// ```
     pub fn update(
         &mut self,
         new_factors: Vec<Box<dyn GraphFactor>>,
