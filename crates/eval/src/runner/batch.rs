@@ -162,15 +162,19 @@ pub(super) fn run_batch(
     let values = problem.values();
     let trajectory = (0..=stream.steps.len() as u64)
         .map(|k| {
-            values.pose2(VarId::Pose(k)).ok_or_else(|| {
-                EvalError::Smoother(format!("pose {k} is missing from the solution"))
-            })
+            values
+                .get::<Se2, 3>(VarId::Pose(k))
+                .copied()
+                .ok_or_else(|| {
+                    EvalError::Smoother(format!("pose {k} is missing from the solution"))
+                })
         })
         .collect::<Result<Vec<Se2>, EvalError>>()?;
     let landmarks = values
-        .iter()
+        .to_map()
+        .into_iter()
         .filter_map(|(key, value)| match (key, value) {
-            (VarId::Landmark(id), Value::Point2(p)) => Some((id, *p)),
+            (VarId::Landmark(id), Value::Point2(p)) => Some((id, p)),
             _ => None,
         })
         .collect();

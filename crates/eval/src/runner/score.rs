@@ -18,7 +18,7 @@ use std::time::Duration;
 /// The cost of an estimate in the stream's pose graph (see
 /// [`RunMetrics::graph_cost`]); `None` where the estimate does not fit it.
 pub(super) fn graph_cost(problem: &mut Problem, outcome: &OnlineOutcome) -> Option<f64> {
-    let present = |key: VarId| problem.values().get(key).is_some();
+    let present = |key: VarId| problem.values().contains(key);
     let poses = (0u64..)
         .zip(&outcome.trajectory)
         .map(|(k, p)| (VarId::Pose(k), Value::Pose2(*p)));
