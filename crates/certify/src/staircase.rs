@@ -79,8 +79,10 @@ pub struct Report {
     /// The shift `eta'` with `S + eta' I` proven positive definite, so
     /// `lambda_min(S) > -eta'`.
     pub proven_shift: f64,
-    /// Rayleigh quotient of Lanczos' minimum eigenvector of `S`, when the
-    /// eigen-solver ran (it runs only when the Cholesky test fails).
+    /// An estimate of `lambda_min(S)` for the final `S`: the Rayleigh
+    /// quotient of Lanczos' minimum eigenvector when the eigen-solver ran in
+    /// the final pass (it runs only when the Cholesky test fails, so `None`
+    /// when the last rank was certified directly).
     pub lambda_min_estimate: Option<f64>,
     /// Rank `r` of the last relaxation.
     pub rank: usize,
@@ -179,12 +181,14 @@ pub fn solve(
     let mut x = problem.stack(initial);
     let mut rank = d;
     let mut iterations = 0;
-    let mut lambda_min_estimate = None;
+    let mut lambda_min_estimate;
     let mut rtr = RtrOptions {
         relative_gradient_tolerance: 1e-5,
         ..options.rtr
     };
     let (value, shift, certified_relaxation) = loop {
+        // The estimate describes the pass that ends the staircase only.
+        lambda_min_estimate = None;
         let t = Instant::now();
         let result = minimise(problem, &preconditioner, x, &rtr);
         iterations += result.iterations;

@@ -103,3 +103,37 @@ fn large_noise_is_not_falsely_certified() {
         }
     }
 }
+
+#[test]
+fn lambda_min_estimate_is_none_when_cholesky_proves_the_last_rank() {
+    // The twisted ring's start is a saddle at rank 2: Lanczos finds its
+    // negative curvature, the staircase climbs and the last rank is proven
+    // by the Cholesky test alone, so no estimate describes it.
+    let graph = twisted_ring(12, 1.0, 3);
+    let problem = Problem::from_graph(&graph).unwrap();
+    let start = problem.rotations_of(&graph.values).unwrap();
+    let report = solve(&problem, &start, &StaircaseOptions::default(), &mut quiet).unwrap();
+    assert_eq!(report.status, Status::Certified);
+    assert!(report.rank > 2);
+    assert_eq!(report.lambda_min_estimate, None);
+}
+
+#[test]
+fn lambda_min_estimate_bounds_the_final_certificate() {
+    // When an estimate is reported it is a Rayleigh quotient of the final
+    // certificate, so it is at least its minimum eigenvalue, which is
+    // proven above -proven_shift.
+    for seed in 0..4 {
+        let graph = random_graph(2, 20, 20, 1.0, 1.5, 100 + seed);
+        let problem = Problem::from_graph(&graph).unwrap();
+        let start = random_rotations(2, problem.poses(), seed);
+        let r = solve(&problem, &start, &StaircaseOptions::default(), &mut quiet).unwrap();
+        if let Some(v) = r.lambda_min_estimate {
+            assert!(
+                v >= -r.proven_shift,
+                "seed {seed}: {v} < -{}",
+                r.proven_shift
+            );
+        }
+    }
+}
