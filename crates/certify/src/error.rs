@@ -55,6 +55,25 @@ pub enum CertifyError {
         /// What is wrong.
         reason: String,
     },
+    /// The graph is too large for the exact SDP (feature `sdp`), whose
+    /// dense `dn x dn` variable costs `O((dn)^6)` per interior-point step.
+    #[error(
+        "the exact SDP has order d n = {order} (SE{d}, {poses} poses); the limit is {limit} \
+         (use the staircase for larger graphs)"
+    )]
+    TooLargeForSdp {
+        /// Dimension `d`.
+        d: usize,
+        /// Number of poses `n`.
+        poses: usize,
+        /// `d n`.
+        order: usize,
+        /// Largest `d n` accepted.
+        limit: usize,
+    },
+    /// The conic solver stopped without a solution.
+    #[error("the SDP solver stopped: {0}")]
+    SdpSolver(String),
     /// A linear-algebra step failed (not expected on valid input).
     #[error("numerical failure: {0}")]
     Numerical(String),

@@ -9,6 +9,8 @@
 //!   sparse Cholesky of `S + eta I`, with a Lanczos minimum eigenpair when it
 //!   fails.
 //! - [`staircase`]: the Riemannian staircase, rounding and the report.
+//! - `sdp` (feature `sdp`): the exact SDP relaxation on clarabel, for
+//!   graphs of a few dozen poses.
 //!
 //! Conventions: poses are `world_from_body`; rotations are stacked
 //! transposed (`X = Y^T`, see [`problem`]); costs are SE-Sync's (no 1/2).
@@ -16,10 +18,14 @@
 pub mod error;
 pub mod problem;
 pub mod rtr;
+#[cfg(feature = "sdp")]
+pub mod sdp;
 pub mod staircase;
 pub mod stiefel;
 pub mod verify;
 
 pub use error::CertifyError;
 pub use problem::{Measurement, Poses, Problem};
+#[cfg(feature = "sdp")]
+pub use sdp::{MAX_SDP_ORDER, SdpOptions, solve_sdp};
 pub use staircase::{Report, StaircaseOptions, Status, random_rotations, round, solve};

@@ -79,10 +79,11 @@ pub struct Report {
     /// The shift `eta'` with `S + eta' I` proven positive definite, so
     /// `lambda_min(S) > -eta'`.
     pub proven_shift: f64,
-    /// An estimate of `lambda_min(S)` for the final `S`: the Rayleigh
-    /// quotient of Lanczos' minimum eigenvector when the eigen-solver ran in
-    /// the final pass (it runs only when the Cholesky test fails, so `None`
-    /// when the last rank was certified directly).
+    /// An estimate of `lambda_min(S)` for the final `S`. Staircase: the
+    /// Rayleigh quotient of Lanczos' minimum eigenvector when the
+    /// eigen-solver ran in the final pass (it runs only when the Cholesky
+    /// test fails, so `None` when the last rank was certified directly).
+    /// SDP: the dense minimum eigenvalue of `S = Q - Lambda`.
     pub lambda_min_estimate: Option<f64>,
     /// Rank `r` of the last relaxation.
     pub rank: usize,
