@@ -390,3 +390,47 @@ fn an_indefinite_information_matrix_is_refused_then_repaired_on_request() {
     let v = json(&["info", converted.to_str().expect("path"), "--json"]);
     assert_eq!(v["factors"], 3);
 }
+
+#[cfg(feature = "sdp")]
+#[test]
+fn certify_by_the_exact_sdp_agrees_with_the_staircase() {
+    let stair = json(&["certify", "tinygrid3d", "--json", "--quiet"]);
+    let sdp = json(&[
+        "certify",
+        "tinygrid3d",
+        "--method",
+        "sdp",
+        "--json",
+        "--quiet",
+    ]);
+    assert_eq!(sdp["method"], "sdp");
+    assert_eq!(sdp["init"], "none");
+    assert_eq!(sdp["status"], "certified");
+    assert_eq!(sdp["rank"], 3);
+    // The same fields as the staircase's output.
+    let keys = |v: &Value| -> Vec<String> { v.as_object().unwrap().keys().cloned().collect() };
+    assert_eq!(keys(&sdp), keys(&stair));
+    let (a, b) = (
+        stair["cost"].as_f64().unwrap(),
+        sdp["cost"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() <= 1e-6 * a, "{a} vs {b}");
+    assert!(sdp["lower_bound"].as_f64().unwrap() <= a);
+}
+
+#[cfg(feature = "sdp")]
+#[test]
+fn certify_by_the_exact_sdp_refuses_large_graphs() {
+    let out = diptych(&["certify", "intel", "--method", "sdp", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("the limit is 60"), "{err}");
+}
+
+#[cfg(not(feature = "sdp"))]
+#[test]
+fn certify_offers_no_sdp_method_without_the_feature() {
+    let out = diptych(&["certify", "tinygrid3d", "--method", "sdp", "--quiet"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--method"));
+}

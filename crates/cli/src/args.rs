@@ -285,6 +285,17 @@ pub enum CertifyInit {
     Random,
 }
 
+/// Solver of `diptych certify` (feature `sdp`).
+#[cfg(feature = "sdp")]
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum CertifyMethod {
+    /// The Riemannian staircase with a Cholesky/Lanczos certificate.
+    Staircase,
+    /// The exact semidefinite relaxation on clarabel (at most 60 = d n:
+    /// 30 SE2 or 20 SE3 poses; `--init` is not used).
+    Sdp,
+}
+
 /// `diptych certify`.
 #[derive(Debug, Args)]
 pub struct CertifyArgs {
@@ -294,6 +305,10 @@ pub struct CertifyArgs {
     /// Initial rotations of the staircase.
     #[arg(long, value_enum, default_value = "chordal")]
     pub init: CertifyInit,
+    /// Solver.
+    #[cfg(feature = "sdp")]
+    #[arg(long, value_enum, default_value = "staircase")]
+    pub method: CertifyMethod,
     /// Seed of random rotations and of the eigen-solver's start vector.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

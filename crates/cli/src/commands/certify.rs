@@ -1,6 +1,8 @@
 //! `diptych certify`: SE-Sync's certifiably correct pose-graph optimisation.
 
 use crate::CliError;
+#[cfg(feature = "sdp")]
+use crate::args::CertifyMethod;
 use crate::args::{CertifyArgs, CertifyInit};
 use crate::load::{load, source_options};
 use crate::output::print_json;
@@ -44,15 +46,18 @@ fn init_name(init: CertifyInit) -> &'static str {
     }
 }
 
-/// The certified solution of `graph` from the chosen initialisation:
-/// the problem, the report and the rounded poses as graph values (moved
+/// The problem, the report and the rounded poses as graph values (moved
 /// rigidly so the first pose keeps its value in the graph).
+pub(crate) type Certified = (Problem, Report, BTreeMap<VarId, Value>);
+
+/// The certified solution of `graph` by the staircase from the chosen
+/// initialisation.
 pub(crate) fn certified(
     graph: &PoseGraph,
     init: CertifyInit,
     seed: u64,
     quiet: bool,
-) -> Result<(Problem, Report, BTreeMap<VarId, Value>), CliError> {
+) -> Result<Certified, CliError> {
     let problem = Problem::from_graph(graph).map_err(|e| CliError::msg(e.to_string()))?;
     let rotations = match init {
         CertifyInit::Random => random_rotations(problem.dim(), problem.poses(), seed),
@@ -84,13 +89,45 @@ pub(crate) fn certified(
     Ok((problem, report, values))
 }
 
+/// The solution of `graph` by the exact SDP (no initialisation).
+#[cfg(feature = "sdp")]
+fn exact_sdp(graph: &PoseGraph, quiet: bool) -> Result<Certified, CliError> {
+    use diptych_certify::sdp::{SdpOptions, check_size, solve_sdp};
+    let problem = Problem::from_graph(graph).map_err(|e| CliError::msg(e.to_string()))?;
+    check_size(&problem).map_err(|e| CliError::msg(e.to_string()))?;
+    if !quiet {
+        eprintln!(
+            "exact SDP of order {} on clarabel",
+            problem.dim() * problem.poses()
+        );
+    }
+    let report =
+        solve_sdp(&problem, &SdpOptions::default()).map_err(|e| CliError::msg(e.to_string()))?;
+    let anchor = graph.values.get(&VarId::Pose(problem.ids()[0]));
+    let values = problem.to_values(&report.poses, anchor);
+    Ok((problem, report, values))
+}
+
+/// The chosen method's solution, its name and the initialisation used.
+fn solve_with_method(
+    graph: &PoseGraph,
+    args: &CertifyArgs,
+) -> Result<(Certified, &'static str, &'static str), CliError> {
+    #[cfg(feature = "sdp")]
+    if matches!(args.method, CertifyMethod::Sdp) {
+        return Ok((exact_sdp(graph, args.quiet)?, "sdp", "none"));
+    }
+    let solved = certified(graph, args.init, args.seed, args.quiet)?;
+    Ok((solved, "staircase", init_name(args.init)))
+}
+
 pub fn run(args: &CertifyArgs) -> Result<(), CliError> {
     let start = Instant::now();
     let loaded = load(&args.dataset, &source_options(&args.dataset))?;
     let mut graph = loaded.to_graph()?;
     let load_s = start.elapsed().as_secs_f64();
     let init_start = Instant::now();
-    let (problem, report, values) = certified(&graph, args.init, args.seed, args.quiet)?;
+    let ((problem, report, values), method, init) = solve_with_method(&graph, args)?;
     let init_s = init_start.elapsed().as_secs_f64() - report.optimisation_s - report.verification_s;
     if let Some(path) = &args.output {
         graph.values = values;
@@ -99,8 +136,8 @@ pub fn run(args: &CertifyArgs) -> Result<(), CliError> {
     }
     let out = Output {
         dataset: loaded.name.clone(),
-        method: "staircase",
-        init: init_name(args.init),
+        method,
+        init,
         dimension: problem.dim(),
         poses: problem.poses(),
         measurements: problem.measurements().len(),
@@ -125,13 +162,16 @@ pub fn run(args: &CertifyArgs) -> Result<(), CliError> {
         Status::Certified => "certified",
         Status::NotCertified => "not certified",
     };
+    let how = match out.method {
+        "sdp" => "by the exact SDP".to_string(),
+        _ => format!("from {} init", out.init),
+    };
     outln!(
-        "{}: {} SE{} poses, {} measurements, from {} init: {status}",
+        "{}: {} SE{} poses, {} measurements, {how}: {status}",
         out.dataset,
         out.poses,
         out.dimension,
         out.measurements,
-        out.init
     );
     outln!("  SE-Sync cost          {:.9e}", out.cost);
     outln!("  relaxation value      {:.9e}", out.relaxation_value);
@@ -144,7 +184,7 @@ pub fn run(args: &CertifyArgs) -> Result<(), CliError> {
         "  lambda_min(S)         > {:.3e}{}",
         out.lambda_min_lower_bound,
         out.lambda_min_estimate
-            .map(|v| format!(" (Lanczos estimate {v:.3e})"))
+            .map(|v| format!(" (estimate {v:.3e})"))
             .unwrap_or_default()
     );
     outln!("  rank                  {}", out.rank);
