@@ -105,9 +105,10 @@ pub fn solve_sdp(problem: &Problem, options: &SdpOptions) -> Result<Report, Cert
     let dn = d * problem.poses();
     let start = Instant::now();
     let q = problem.q_product(Mat::<f64>::identity(dn, dn).as_ref());
-    // Variables: the upper triangle (a <= b) of every block Lambda_i.
+    // Variables: the upper triangle of every block Lambda_i, as its
+    // entries (row, col), row <= col, of the d n x d n matrix Lambda.
     let block_entries: Vec<(usize, usize)> = (0..dn)
-        .flat_map(|r| ((r / d) * d..=r).map(move |c| (c, r)))
+        .flat_map(|col| ((col / d) * d..=col).map(move |row| (row, col)))
         .collect();
     let sqrt2 = std::f64::consts::SQRT_2;
     let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
