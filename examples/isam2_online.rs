@@ -11,7 +11,7 @@
 
 use diptych::geometry::{LieGroup, Se2, So2};
 use diptych::models::{Gaussian, wrap_angle};
-use diptych::smoother::factors::RangeBearing2;
+use diptych::smoother::factors::RangeBearing2Residual;
 use diptych::smoother::prelude::*;
 use nalgebra::{Matrix1, Matrix1x3, Vector1, Vector2};
 
@@ -134,7 +134,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             factors.push(Box::new(BinaryFactor::new(
                 key,
                 L(j as u64),
-                RangeBearing2 { range, bearing },
+                RangeBearing2Residual { range, bearing },
                 reading_noise,
             )));
         }

@@ -67,7 +67,7 @@ pub trait BinaryResidual<const DA: usize, const DB: usize, const R: usize>:
 
 /// Why a factor could not be evaluated on the given values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum EvalError {
+pub enum ResidualError {
     /// The variable at this position of the factor's keys has the wrong type.
     WrongType(usize),
 }
@@ -93,7 +93,7 @@ pub trait GraphFactor: Send + Sync + std::fmt::Debug {
         values: &Values,
         slots: &[usize],
         residual: &mut [f64],
-    ) -> Result<(), EvalError>;
+    ) -> Result<(), ResidualError>;
     /// Writes the whitened residual and the whitened Jacobian `R J`.
     fn linearize(
         &self,
@@ -101,7 +101,7 @@ pub trait GraphFactor: Send + Sync + std::fmt::Debug {
         slots: &[usize],
         residual: &mut [f64],
         jacobian: &mut [f64],
-    ) -> Result<(), EvalError>;
+    ) -> Result<(), ResidualError>;
 
     /// Whether the factor fixes the gauge of its part of the graph: by
     /// default, whether it depends on exactly one variable (a prior-like,
@@ -125,12 +125,12 @@ fn typed<'v, const D: usize, V: Variable<D>>(
     values: &'v Values,
     slots: &[usize],
     position: usize,
-) -> Result<&'v V, EvalError> {
+) -> Result<&'v V, ResidualError> {
     slots
         .get(position)
         .filter(|&&slot| slot < values.len())
         .and_then(|&slot| values.stored(slot).typed::<D, V>())
-        .ok_or(EvalError::WrongType(position))
+        .ok_or(ResidualError::WrongType(position))
 }
 
 /// A [`UnaryResidual`] on one variable with its noise and optional kernel.
@@ -193,7 +193,7 @@ impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> GraphFactor for Una
         values: &Values,
         slots: &[usize],
         residual: &mut [f64],
-    ) -> Result<(), EvalError> {
+    ) -> Result<(), ResidualError> {
         let x = typed::<D, T::Var>(values, slots, 0)?;
         residual.copy_from_slice((self.sqrt_information * self.residual.residual(x)).as_slice());
         Ok(())
@@ -204,7 +204,7 @@ impl<T: UnaryResidual<D, R>, const D: usize, const R: usize> GraphFactor for Una
         slots: &[usize],
         residual: &mut [f64],
         jacobian: &mut [f64],
-    ) -> Result<(), EvalError> {
+    ) -> Result<(), ResidualError> {
         let x = typed::<D, T::Var>(values, slots, 0)?;
         let (r, j) = self.residual.evaluate(x);
         residual.copy_from_slice((self.sqrt_information * r).as_slice());
@@ -277,7 +277,7 @@ impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: us
         values: &Values,
         slots: &[usize],
         residual: &mut [f64],
-    ) -> Result<(), EvalError> {
+    ) -> Result<(), ResidualError> {
         let a = typed::<DA, T::A>(values, slots, 0)?;
         let b = typed::<DB, T::B>(values, slots, 1)?;
         residual.copy_from_slice((self.sqrt_information * self.residual.residual(a, b)).as_slice());
@@ -289,7 +289,7 @@ impl<T: BinaryResidual<DA, DB, R>, const DA: usize, const DB: usize, const R: us
         slots: &[usize],
         residual: &mut [f64],
         jacobian: &mut [f64],
-    ) -> Result<(), EvalError> {
+    ) -> Result<(), ResidualError> {
         let a = typed::<DA, T::A>(values, slots, 0)?;
         let b = typed::<DB, T::B>(values, slots, 1)?;
         let (r, ja, jb) = self.residual.evaluate(a, b);
@@ -321,7 +321,7 @@ pub trait NaryResidual<const R: usize>: Send + Sync + std::fmt::Debug {
         &self,
         vars: &Vars<'_>,
         jacobians: Option<&mut Jacobians<'_, R>>,
-    ) -> Result<SVector<f64, R>, EvalError>;
+    ) -> Result<SVector<f64, R>, ResidualError>;
     /// Whether the residual fixes the gauge of its part of the graph (see
     /// [`BinaryResidual::fixes_gauge`]). Default: `false`.
     fn fixes_gauge(&self) -> bool {
@@ -337,9 +337,12 @@ pub struct Vars<'a> {
 }
 
 impl<'a> Vars<'a> {
-    /// The variable at `position` as a `V`; [`EvalError::WrongType`] if it
+    /// The variable at `position` as a `V`; [`ResidualError::WrongType`] if it
     /// has another type.
-    pub fn get<V: Variable<D>, const D: usize>(&self, position: usize) -> Result<&'a V, EvalError> {
+    pub fn get<V: Variable<D>, const D: usize>(
+        &self,
+        position: usize,
+    ) -> Result<&'a V, ResidualError> {
         typed::<D, V>(self.values, self.slots, position)
     }
     /// Number of variables.
@@ -361,15 +364,15 @@ pub struct Jacobians<'a, const R: usize> {
 
 impl<const R: usize> Jacobians<'_, R> {
     /// Sets the Jacobian block of the variable at `position`;
-    /// [`EvalError::WrongType`] if that variable's tangent dimension is not
+    /// [`ResidualError::WrongType`] if that variable's tangent dimension is not
     /// `D`.
     pub fn set<const D: usize>(
         &mut self,
         position: usize,
         block: &SMatrix<f64, R, D>,
-    ) -> Result<(), EvalError> {
+    ) -> Result<(), ResidualError> {
         if self.dims.get(position) != Some(&D) {
-            return Err(EvalError::WrongType(position));
+            return Err(ResidualError::WrongType(position));
         }
         let start = R * self.dims[..position].iter().sum::<usize>();
         self.buffer[start..start + R * D].copy_from_slice(block.as_slice());
@@ -381,7 +384,7 @@ impl<const R: usize> Jacobians<'_, R> {
 /// with its noise and optional kernel.
 ///
 /// ```
-/// use diptych_smoother::factor::{EvalError, Jacobians, NaryFactor, NaryResidual, Vars};
+/// use diptych_smoother::factor::{ResidualError, Jacobians, NaryFactor, NaryResidual, Vars};
 /// use diptych_smoother::{GraphFactor, L, Values, X};
 /// use diptych_geometry::{LieGroup, Se2};
 /// use diptych_models::Gaussian;
@@ -396,7 +399,7 @@ impl<const R: usize> Jacobians<'_, R> {
 ///         &self,
 ///         vars: &Vars<'_>,
 ///         jacobians: Option<&mut Jacobians<'_, 1>>,
-///     ) -> Result<Vector1<f64>, EvalError> {
+///     ) -> Result<Vector1<f64>, ResidualError> {
 ///         let pose = vars.get::<Se2, 3>(0)?;
 ///         let landmark = vars.get::<Vector2<f64>, 2>(1)?;
 ///         let d = landmark - pose.translation;
@@ -485,7 +488,7 @@ impl<T: NaryResidual<R>, const R: usize> GraphFactor for NaryFactor<T, R> {
         values: &Values,
         slots: &[usize],
         residual: &mut [f64],
-    ) -> Result<(), EvalError> {
+    ) -> Result<(), ResidualError> {
         let r = self.residual.evaluate(&Vars { values, slots }, None)?;
         self.whiten(&r, residual);
         Ok(())
@@ -496,7 +499,7 @@ impl<T: NaryResidual<R>, const R: usize> GraphFactor for NaryFactor<T, R> {
         slots: &[usize],
         residual: &mut [f64],
         jacobian: &mut [f64],
-    ) -> Result<(), EvalError> {
+    ) -> Result<(), ResidualError> {
         jacobian.fill(0.0);
         let mut blocks = Jacobians::<R> {
             buffer: jacobian,

@@ -2,7 +2,7 @@
 //! from a [`PoseGraph`].
 
 use crate::error::{FactorRef, SmootherError};
-use crate::factor::{EvalError, GraphFactor};
+use crate::factor::{GraphFactor, ResidualError};
 use crate::kernel::RobustKernel;
 use crate::values::{Key, Stored, Values, Variable};
 use diptych_core::{FactorKind, PoseGraph};
@@ -214,7 +214,7 @@ impl Problem {
             slots.push(slot);
         }
         let mut residual = vec![0.0; factor.residual_dim()];
-        if let Err(EvalError::WrongType(i)) =
+        if let Err(ResidualError::WrongType(i)) =
             factor.whitened_residual(&self.values, &slots, &mut residual)
         {
             return Err(wrong_type(factor.as_ref(), origin, i));
@@ -311,7 +311,7 @@ impl Problem {
             };
             factor
                 .whitened_residual(values, &self.slots[i], buf)
-                .map_err(|EvalError::WrongType(k)| {
+                .map_err(|ResidualError::WrongType(k)| {
                     wrong_type(factor.as_ref(), self.factor_ref(i), k)
                 })?;
             let c = factor.cost_from_whitened(buf);

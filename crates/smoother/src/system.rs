@@ -4,7 +4,7 @@
 //! (least-squares solvers), and damped solves.
 
 use crate::error::SmootherError;
-use crate::factor::EvalError;
+use crate::factor::ResidualError;
 use crate::linear::{
     FactorizationError, JacobianLayout, LeastSquaresSolver, LinearSolver, LinearSolverKind,
     SolverBackend, SystemLayout, block_amd_order,
@@ -279,7 +279,7 @@ impl System {
             let jac = &mut self.jacobian[..rows * total];
             factor
                 .linearize(values, slots, res, jac)
-                .map_err(|EvalError::WrongType(k)| {
+                .map_err(|ResidualError::WrongType(k)| {
                     crate::problem::wrong_type(factor.as_ref(), problem.factor_ref(i), k)
                 })?;
             let e2: f64 = res.iter().map(|v| v * v).sum();

@@ -7,7 +7,7 @@ use diptych_smoother::BinaryResidual;
 use diptych_smoother::UnaryResidual;
 use diptych_smoother::factors::{
     Bearing2, Between, PointPrior, PosePrior, PositionPrior2, PositionPrior3, Range2, Range3,
-    RangeBearing2, RelativePosition2, RelativePosition3,
+    RangeBearing2Residual, RelativePosition2, RelativePosition3,
 };
 use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -163,7 +163,7 @@ fn landmark_jacobians_match_central_differences() {
             "relative position 2",
         );
         check_pose_point(
-            &RangeBearing2 {
+            &RangeBearing2Residual {
                 range: 2.0,
                 bearing: 0.3,
             },

@@ -6,7 +6,7 @@
 
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::Gaussian;
-use diptych_smoother::factor::{EvalError, Jacobians, Vars};
+use diptych_smoother::factor::{Jacobians, ResidualError, Vars};
 use diptych_smoother::factors::{Between, PointPrior};
 use diptych_smoother::{
     BinaryFactor, GraphFactor, Key, L, NaryFactor, NaryResidual, Problem, SmootherError,
@@ -45,7 +45,7 @@ impl NaryResidual<1> for PseudoRange {
         &self,
         vars: &Vars<'_>,
         jacobians: Option<&mut Jacobians<'_, 1>>,
-    ) -> Result<Vector1<f64>, EvalError> {
+    ) -> Result<Vector1<f64>, ResidualError> {
         let pose = vars.get::<Se2, 3>(0)?;
         let bias = vars.get::<ClockBias, 1>(1)?;
         let beacon = vars.get::<Vector2<f64>, 2>(2)?;
@@ -249,7 +249,7 @@ impl NaryResidual<1> for WrongBlock {
         &self,
         vars: &Vars<'_>,
         jacobians: Option<&mut Jacobians<'_, 1>>,
-    ) -> Result<Vector1<f64>, EvalError> {
+    ) -> Result<Vector1<f64>, ResidualError> {
         let bias = vars.get::<ClockBias, 1>(1)?;
         if let Some(j) = jacobians {
             j.set(1, &Matrix1x2::new(1.0, 0.0))?;

@@ -96,14 +96,14 @@ impl BinaryResidual<6, 3, 3> for RelativePosition3 {
 /// ([`models::RangeBearing2`]): `r = [|q| - range, wrap(atan2(q_y, q_x) -
 /// bearing)]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RangeBearing2 {
+pub struct RangeBearing2Residual {
     /// Measured range (metres).
     pub range: f64,
     /// Measured bearing from the body x axis (radians, counter-clockwise).
     pub bearing: f64,
 }
 
-impl BinaryResidual<3, 2, 2> for RangeBearing2 {
+impl BinaryResidual<3, 2, 2> for RangeBearing2Residual {
     type A = Se2;
     type B = Vector2<f64>;
     fn evaluate(
@@ -221,7 +221,7 @@ mod tests {
         let l = Vector2::new(-3.0, 2.5);
         let predicted = RANGE_BEARING.predict(&pose, &l);
         // A measured bearing on the other side of the +-pi cut.
-        let factor = RangeBearing2 {
+        let factor = RangeBearing2Residual {
             range: predicted.x - 0.25,
             bearing: predicted.y - std::f64::consts::TAU + 0.1,
         };
@@ -234,7 +234,7 @@ mod tests {
     fn range_and_bearing_rows_match_the_joint_factor() {
         let pose = Se2::new(-0.5, 0.2, -2.0);
         let l = Vector2::new(3.0, -1.0);
-        let joint = RangeBearing2 {
+        let joint = RangeBearing2Residual {
             range: 2.0,
             bearing: 0.7,
         }

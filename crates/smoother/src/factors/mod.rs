@@ -4,7 +4,9 @@
 mod landmark;
 mod pose;
 
-pub use landmark::{Bearing2, Range2, Range3, RangeBearing2, RelativePosition2, RelativePosition3};
+pub use landmark::{
+    Bearing2, Range2, Range3, RangeBearing2Residual, RelativePosition2, RelativePosition3,
+};
 pub use pose::{Between, PointPrior, PosePrior, PositionPrior2, PositionPrior3};
 
 use crate::factor::{BinaryFactor, GraphFactor, UnaryFactor};
@@ -118,7 +120,7 @@ pub fn from_kind(
             BinaryFactor::new(
                 pose,
                 landmark,
-                RangeBearing2 { range, bearing },
+                RangeBearing2Residual { range, bearing },
                 Gaussian::from_information(information)?,
             )
             .with_optional_kernel(kernel),

@@ -5,7 +5,7 @@ use super::linear_factor::{LinearFactor, linearize, linearize_into};
 use super::tree::{BayesTree, NONE, TopProblem};
 use super::{Isam2Error, Isam2Params, UpdateResult};
 use crate::error::{FactorRef, SmootherError};
-use crate::factor::{EvalError, GraphFactor};
+use crate::factor::{GraphFactor, ResidualError};
 use crate::values::{Key, Stored, Values, Variable};
 use nalgebra::SVector;
 use std::borrow::Cow;
@@ -386,7 +386,7 @@ impl Isam2 {
             entry
                 .factor
                 .whitened_residual(&estimate, &entry.vars, &mut residual)
-                .map_err(|EvalError::WrongType(k)| SmootherError::TypeMismatch {
+                .map_err(|ResidualError::WrongType(k)| SmootherError::TypeMismatch {
                     factor: origin,
                     var: entry.factor.keys()[k],
                 })?;
@@ -446,7 +446,7 @@ impl Isam2 {
             }
             let slots: Vec<usize> = (0..vars.len()).collect();
             let mut residual = vec![0.0; factor.residual_dim()];
-            if let Err(EvalError::WrongType(k)) =
+            if let Err(ResidualError::WrongType(k)) =
                 factor.whitened_residual(&point, &slots, &mut residual)
             {
                 return Err(SmootherError::TypeMismatch {
@@ -795,7 +795,7 @@ impl Isam2 {
             entry
                 .factor
                 .whitened_residual(values, &entry.vars, &mut residual)
-                .map_err(|EvalError::WrongType(k)| SmootherError::TypeMismatch {
+                .map_err(|ResidualError::WrongType(k)| SmootherError::TypeMismatch {
                     factor: origin,
                     var: entry.factor.keys()[k],
                 })?;

@@ -4,7 +4,7 @@
 use super::Factorization;
 use super::dense::dot;
 use crate::error::{FactorRef, SmootherError};
-use crate::factor::{EvalError, GraphFactor};
+use crate::factor::{GraphFactor, ResidualError};
 use crate::values::Values;
 use nalgebra::{DMatrix, DVector};
 
@@ -196,7 +196,7 @@ pub(crate) fn linearize_into(
     let (residual, jacobian) = scratch.split_at_mut(rows);
     factor
         .linearize(point, slots, residual, jacobian)
-        .map_err(|EvalError::WrongType(k)| SmootherError::TypeMismatch {
+        .map_err(|ResidualError::WrongType(k)| SmootherError::TypeMismatch {
             factor: origin,
             var: factor.keys()[k],
         })?;
