@@ -143,30 +143,6 @@ pub struct Stream {
     pub truth: Option<GroundTruth>,
 }
 
-impl StreamMotion {
-    fn parameters(&self) -> Vec<f64> {
-        match *self {
-            StreamMotion::Odometry => Vec::new(),
-            StreamMotion::Velocity { alphas } => alphas.to_vec(),
-            StreamMotion::Ackermann {
-                sigma_speed,
-                sigma_steering,
-                wheelbase,
-                encoder_offset,
-                laser_forward,
-                laser_left,
-            } => vec![
-                sigma_speed,
-                sigma_steering,
-                wheelbase,
-                encoder_offset,
-                laser_forward,
-                laser_left,
-            ],
-        }
-    }
-}
-
 fn control_values(control: &Control) -> (Vec<f64>, Option<f64>) {
     match *control {
         Control::Odometry { delta, covariance } => (
@@ -231,9 +207,6 @@ impl Stream {
             || !self.initial_time.is_finite()
         {
             return Err("initial pose, covariance or time is not finite".into());
-        }
-        if !all_finite(self.motion.parameters().iter()) {
-            return Err("motion parameters are not finite".into());
         }
         let model = self.motion.model().map_err(|e| e.to_string())?;
         let s = &self.sensor;
