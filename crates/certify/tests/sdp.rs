@@ -25,7 +25,7 @@ fn quiet(_: &str) {}
 const AGREE: f64 = 1e-6;
 
 /// Moderate noise: 0.1 m and 0.05 rad, as many loop closures as poses.
-fn moderate_graphs() -> Vec<(usize, u64, diptych_datasets::PoseGraph)> {
+fn moderate_graphs() -> Vec<(usize, u64, diptych_core::PoseGraph)> {
     [(2, 24, 1), (2, 24, 2), (3, 14, 3), (3, 14, 4)]
         .into_iter()
         .map(|(d, n, seed)| (d, seed, random_graph(d, n, n, 0.1, 0.05, seed)))
