@@ -9,6 +9,8 @@
 //! - Streams: a [`Stream`] of [`Step`]s (controls, then the [`Observation`]s
 //!   made from the resulting pose), its [`StreamMotion`] and [`Sensor`], and
 //!   [`GroundTruth`]; [`stream_graph`] turns a stream into its factors.
+//! - Laser scans ([`laser`]): a [`LaserScan`] with its [`LaserGeometry`],
+//!   carried by a [`Step`].
 //! - Online estimation: the [`OnlineEstimator`] trait and its [`Estimate`].
 //! - Data association ([`association`]): the setting every estimator takes,
 //!   the gates, the choice rules and the optimal assignment.
@@ -23,6 +25,7 @@ pub mod error;
 pub mod estimator;
 pub mod graph;
 pub mod graph_ops;
+pub mod laser;
 pub mod stream;
 pub mod stream_graph;
 
@@ -30,5 +33,6 @@ pub use association::{Association, AssociationError, Exclusion, Gates, Rule};
 pub use error::InvalidData;
 pub use estimator::{Estimate, EstimatorError, OnlineEstimator, ParticleState, SetupError};
 pub use graph::{Factor, FactorKind, PoseGraph, Value, VarId};
+pub use laser::{LaserGeometry, LaserScan};
 pub use graph_ops::{GraphSummary, initialise_by_chaining, summarise};
 pub use stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};

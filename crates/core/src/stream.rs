@@ -100,6 +100,9 @@ pub struct Step {
     /// is not. Streams written before this field read as `true`.
     #[serde(default = "looked_by_default")]
     pub looked: bool,
+    /// The laser scan taken from the resulting pose, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scan: Option<crate::LaserScan>,
 }
 
 fn looked_by_default() -> bool {
@@ -250,6 +253,9 @@ impl Stream {
             }
             if step.observations.iter().any(|o| !all_finite(o.z.iter())) {
                 return Err(format!("step {n}: an observation is not finite"));
+            }
+            if let Some(problem) = step.scan.as_ref().and_then(|s| s.problem()) {
+                return Err(format!("step {n}: {problem}"));
             }
         }
         Ok(())

@@ -408,6 +408,7 @@ fn build_steps(
         steps.push(Step {
             time: time - epoch,
             looked: true,
+            scan: None,
             controls,
             observations: group
                 .iter()

@@ -557,6 +557,7 @@ pub fn simulate(config: &SimConfig) -> Result<Stream, SimConfigError> {
             controls,
             observations,
             looked,
+            scan: None,
         });
     }
     let motion = match config.control {

@@ -345,6 +345,7 @@ fn build_steps(
                 controls,
                 observations,
                 looked: true,
+                scan: None,
             }
         })
         .collect()

@@ -273,6 +273,7 @@ fn bad_input_gives_typed_errors() {
     ekf.reset(&stream).expect("reset");
     let wrong_control = Step {
         looked: true,
+        scan: None,
         time: 1.0,
         controls: vec![Control::Velocity {
             v: 1.0,

@@ -257,6 +257,7 @@ mod tests {
                     })
                     .collect(),
                 looked: true,
+                scan: None,
             })
             .collect();
         Stream {

@@ -77,6 +77,7 @@ fn bench_step(c: &mut Criterion) {
                 .collect();
             let step = Step {
                 looked: true,
+                scan: None,
                 time: 0.5,
                 controls: vec![control],
                 observations,

@@ -101,6 +101,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let step = Step {
         looked: true,
+        scan: None,
         time: 0.5,
         controls: vec![control],
         observations,

@@ -74,6 +74,7 @@ fn frequencies(version: FastSlamVersion) -> ([f64; 3], [f64; 3]) {
     filter.set_shared_map(&map);
     let step = Step {
         looked: true,
+        scan: None,
         time: 1.0,
         controls: vec![Control::Odometry {
             delta: Se2::identity(),

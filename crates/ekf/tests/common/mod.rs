@@ -123,6 +123,7 @@ impl World {
             associations.push(truth_ids);
             steps.push(Step {
                 looked: true,
+                scan: None,
                 time: (k + 1) as f64,
                 controls: vec![Control::Odometry {
                     delta: measured,
