@@ -22,12 +22,13 @@
 
 use crate::{AnyResult, COLOURS, Options, SEED, create_dir, describe, register_font, stats_json};
 use diptych::core::Association;
-use diptych::core::{Sensor, SensorKind, Stream, StreamMotion};
+use diptych::core::{Sensor, SensorKind, Stream};
 use diptych::datasets::simulator::{ControlKind, LandmarkField, Route, SimConfig, SimWorld};
 use diptych::eval::source::perturbed;
 use diptych::eval::{
     CompareConfig, ComparisonResult, EstimatorKind, Progress, StreamSource, run_comparison,
 };
+use diptych::models::{AckermannModel, AnyMotionModel};
 use nalgebra::Matrix2;
 use plotters::prelude::*;
 use serde_json::json;
@@ -171,14 +172,14 @@ pub(crate) fn prefix(mut stream: Stream, steps: Option<usize>) -> Stream {
 /// documentation); the added noise is drawn with `seed`.
 fn noisy_victoria_park(base: &Stream, scale: f64, seed: u64) -> AnyResult<Stream> {
     let mut stream = perturbed(base, scale, seed);
-    match &mut stream.motion {
-        StreamMotion::Ackermann {
-            sigma_speed,
-            sigma_steering,
-            ..
-        } => {
-            *sigma_speed *= scale;
-            *sigma_steering *= scale;
+    match stream.motion {
+        AnyMotionModel::Ackermann(model) => {
+            let (sigma_speed, sigma_steering) = model.sigmas();
+            stream.motion = AnyMotionModel::Ackermann(AckermannModel::new(
+                *model.geometry(),
+                sigma_speed * scale,
+                sigma_steering * scale,
+            )?);
         }
         other => return Err(format!("Victoria Park has Ackermann controls, not {other:?}").into()),
     }

@@ -5,7 +5,6 @@ use crate::error::InvalidData;
 use crate::stream::{Step, Stream};
 use diptych_geometry::Se2;
 use diptych_models::NoiseError;
-use diptych_models::motion::MotionError;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
@@ -60,9 +59,6 @@ pub enum SetupError {
     /// The stream breaks an invariant ([`Stream::validate`]).
     #[error(transparent)]
     InvalidStream(#[from] InvalidData),
-    /// The stream's motion parameters are rejected by the motion model.
-    #[error("motion model: {0}")]
-    Motion(#[from] MotionError),
     /// The stream's sensor covariance is not a valid Gaussian.
     #[error("sensor noise: {0}")]
     Noise(#[from] NoiseError),

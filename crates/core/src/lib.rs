@@ -7,7 +7,7 @@
 //!   as data, with their information matrices), and the operations on them
 //!   ([`graph_ops`]: chaining initialisation, connected components, summary).
 //! - Streams: a [`Stream`] of [`Step`]s (controls, then the [`Observation`]s
-//!   made from the resulting pose), its [`StreamMotion`] and [`Sensor`], and
+//!   made from the resulting pose), its motion model and landmark [`Sensor`], and
 //!   [`GroundTruth`]; [`stream_graph`] turns a stream into its factors.
 //! - Laser scans ([`laser`]): a [`LaserScan`] with its [`LaserGeometry`],
 //!   carried by a [`Step`].
@@ -33,6 +33,6 @@ pub use association::{Association, AssociationError, Exclusion, Gates, Rule};
 pub use error::InvalidData;
 pub use estimator::{Estimate, EstimatorError, OnlineEstimator, ParticleState, SetupError};
 pub use graph::{Factor, FactorKind, PoseGraph, Value, VarId};
-pub use laser::{LaserGeometry, LaserScan};
 pub use graph_ops::{GraphSummary, initialise_by_chaining, summarise};
-pub use stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};
+pub use laser::{LaserGeometry, LaserScan};
+pub use stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream};

@@ -6,40 +6,10 @@
 //! made. A trajectory therefore has `steps.len() + 1` poses.
 
 use diptych_geometry::Se2;
-use diptych_models::Control;
+use diptych_models::{AnyMotionModel, Control};
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-
-/// The motion model that interprets a stream's controls, with its noise
-/// parameters. Every control of the stream is of the matching kind.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub enum StreamMotion {
-    /// [`Control::Odometry`] increments, each carrying its own covariance.
-    Odometry,
-    /// [`Control::Velocity`] with the Probabilistic Robotics noise
-    /// parameters `alpha1..alpha6` (table 5.3).
-    Velocity {
-        /// `alpha1..alpha6`.
-        alphas: [f64; 6],
-    },
-    /// [`Control::Ackermann`] with standard deviations of the speed (m/s)
-    /// and of the steering angle (rad), and the vehicle geometry.
-    Ackermann {
-        /// Speed noise standard deviation, m/s.
-        sigma_speed: f64,
-        /// Steering noise standard deviation, rad.
-        sigma_steering: f64,
-        /// Wheelbase L, m.
-        wheelbase: f64,
-        /// Lateral offset H of the encoder wheel from the centre line, m.
-        encoder_offset: f64,
-        /// Laser offset `a` ahead of the rear axle, m.
-        laser_forward: f64,
-        /// Laser offset `b` to the left of the centre line, m.
-        laser_left: f64,
-    },
-}
 
 /// What the sensor measures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -136,35 +106,39 @@ pub struct Stream {
     pub initial_covariance: Matrix3<f64>,
     /// Time of pose 0, s.
     pub initial_time: f64,
-    /// The motion model for the controls.
-    pub motion: StreamMotion,
-    /// The landmark sensor.
-    pub sensor: Sensor,
+    /// The motion model that interprets the controls, with its noise
+    /// parameters; every control is of the kind it consumes.
+    pub motion: AnyMotionModel,
+    /// The landmark sensor; `None` for a stream without landmark
+    /// observations (a laser log).
+    pub sensor: Option<Sensor>,
     /// The steps in time order.
     pub steps: Vec<Step>,
     /// Ground truth, where known.
     pub truth: Option<GroundTruth>,
 }
 
+/// The numbers of a control, and the duration it is held where it has one.
 fn control_values(control: &Control) -> (Vec<f64>, Option<f64>) {
-    match *control {
-        Control::Odometry { delta, covariance } => (
-            delta
-                .translation
-                .iter()
-                .chain(std::iter::once(&delta.rotation.0.re))
-                .chain(std::iter::once(&delta.rotation.0.im))
-                .chain(covariance.iter())
-                .copied()
+    let pose = |p: &Se2| {
+        [
+            p.translation.x,
+            p.translation.y,
+            p.rotation.0.re,
+            p.rotation.0.im,
+        ]
+    };
+    match control {
+        Control::Odometry(u) => (
+            pose(&u.delta)
+                .into_iter()
+                .chain(u.covariance.iter().copied())
                 .collect(),
             None,
         ),
-        Control::Velocity { v, omega, dt } => (vec![v, omega], Some(dt)),
-        Control::Ackermann {
-            speed,
-            steering,
-            dt,
-        } => (vec![speed, steering], Some(dt)),
+        Control::Velocity(u) => (vec![u.v, u.omega], Some(u.dt)),
+        Control::Ackermann(u) => (vec![u.speed, u.steering], Some(u.dt)),
+        Control::Increment(u) => (pose(&u.delta).to_vec(), None),
     }
 }
 
@@ -197,6 +171,17 @@ impl Stream {
         self.check_inputs().map_err(|message| self.invalid(message))
     }
 
+    /// The landmark sensor, which a landmark estimator needs; a
+    /// [`crate::SetupError::Sensor`] for a stream without one.
+    pub fn landmark_sensor(&self) -> Result<&Sensor, crate::SetupError> {
+        self.sensor.as_ref().ok_or_else(|| {
+            crate::SetupError::Sensor(format!(
+                "stream `{}` has no landmark sensor (a laser log?)",
+                self.name
+            ))
+        })
+    }
+
     fn invalid(&self, message: String) -> crate::InvalidData {
         crate::InvalidData {
             name: self.name.clone(),
@@ -211,27 +196,9 @@ impl Stream {
         {
             return Err("initial pose, covariance or time is not finite".into());
         }
-        let model = self.motion.model().map_err(|e| e.to_string())?;
-        let s = &self.sensor;
-        if !all_finite(
-            s.covariance
-                .iter()
-                .chain([&s.min_range, &s.max_range, &s.half_fov]),
-        ) || s.min_range < 0.0
-            || s.max_range < s.min_range
-            || s.half_fov <= 0.0
-        {
-            return Err("sensor parameters are not finite or not ordered \
-                 (0 <= min_range <= max_range, half_fov > 0)"
-                .into());
-        }
-        if s.reliable_range.is_some_and(|r| r.is_nan() || r <= 0.0)
-            || s.detection_probability
-                .is_some_and(|p| p.is_nan() || p <= 0.0 || p > 1.0)
-        {
-            return Err(
-                "sensor reliable_range must be > 0 and detection_probability in (0, 1]".into(),
-            );
+        let model = self.motion;
+        if let Some(s) = &self.sensor {
+            Self::check_sensor(s)?;
         }
         let mut previous = self.initial_time;
         for (i, step) in self.steps.iter().enumerate() {
@@ -254,9 +221,38 @@ impl Stream {
             if step.observations.iter().any(|o| !all_finite(o.z.iter())) {
                 return Err(format!("step {n}: an observation is not finite"));
             }
+            if !step.observations.is_empty() && self.sensor.is_none() {
+                return Err(format!(
+                    "step {n}: landmark observations in a stream without a landmark sensor"
+                ));
+            }
             if let Some(problem) = step.scan.as_ref().and_then(|s| s.problem()) {
                 return Err(format!("step {n}: {problem}"));
             }
+        }
+        Ok(())
+    }
+
+    fn check_sensor(s: &Sensor) -> Result<(), String> {
+        if !all_finite(
+            s.covariance
+                .iter()
+                .chain([&s.min_range, &s.max_range, &s.half_fov]),
+        ) || s.min_range < 0.0
+            || s.max_range < s.min_range
+            || s.half_fov <= 0.0
+        {
+            return Err("sensor parameters are not finite or not ordered \
+                 (0 <= min_range <= max_range, half_fov > 0)"
+                .into());
+        }
+        if s.reliable_range.is_some_and(|r| r.is_nan() || r <= 0.0)
+            || s.detection_probability
+                .is_some_and(|p| p.is_nan() || p <= 0.0 || p > 1.0)
+        {
+            return Err(
+                "sensor reliable_range must be > 0 and detection_probability in (0, 1]".into(),
+            );
         }
         Ok(())
     }
@@ -300,43 +296,6 @@ impl Stream {
             )),
             None => Ok(()),
         }
-    }
-}
-
-impl StreamMotion {
-    /// The motion model that interprets this stream's controls; an error for
-    /// parameters the model rejects (negative or non-finite noise, a
-    /// non-positive wheelbase).
-    pub fn model(
-        &self,
-    ) -> Result<diptych_models::AnyMotionModel, diptych_models::motion::MotionError> {
-        use diptych_models::AnyMotionModel;
-        use diptych_models::motion::{
-            AckermannGeometry, AckermannModel, OdometryModel, VelocityModel,
-        };
-        Ok(match *self {
-            StreamMotion::Odometry => AnyMotionModel::Odometry(OdometryModel),
-            StreamMotion::Velocity { alphas } => {
-                AnyMotionModel::Velocity(VelocityModel::new(alphas)?)
-            }
-            StreamMotion::Ackermann {
-                sigma_speed,
-                sigma_steering,
-                wheelbase,
-                encoder_offset,
-                laser_forward,
-                laser_left,
-            } => AnyMotionModel::Ackermann(AckermannModel::new(
-                AckermannGeometry {
-                    wheelbase,
-                    encoder_offset,
-                    laser_forward,
-                    laser_left,
-                },
-                sigma_speed,
-                sigma_steering,
-            )?),
-        })
     }
 }
 

@@ -143,15 +143,13 @@ pub fn stream_to_pose_graph_with(
     options: &StreamGraphOptions,
 ) -> Result<PoseGraph, InvalidData> {
     stream.validate()?;
-    let model = stream
-        .motion
-        .model()
-        .map_err(|e| invalid(stream, format!("motion model: {e}")))?;
-    let noise = stream
+    let model = stream.motion;
+    let sensor = stream
         .sensor
-        .noise()
+        .as_ref()
+        .map(|s| s.noise().map(|noise| (s.kind, noise)))
+        .transpose()
         .map_err(|e| invalid(stream, format!("sensor covariance: {e}")))?;
-    let sensor_information = *noise.information();
     let mut graph = PoseGraph::default();
     graph
         .values
@@ -170,20 +168,23 @@ pub fn stream_to_pose_graph_with(
         graph.factors.push(factor(step_factor.factor));
         pose = step_factor.predicted;
         graph.values.insert(VarId::Pose(k), Value::Pose2(pose));
+        // A stream without a landmark sensor has no observations (validated).
+        let Some((sensor_kind, noise)) = &sensor else {
+            continue;
+        };
         for o in &step.observations {
             let Some(id) = o.landmark else { continue };
-            let kind = observation_factor(stream.sensor.kind, k, id, &o.z, sensor_information);
+            let kind = observation_factor(*sensor_kind, k, id, &o.z, *noise.information());
             graph.factors.push(factor(kind));
             if let std::collections::btree_map::Entry::Vacant(slot) =
                 graph.values.entry(VarId::Landmark(id))
             {
-                let l =
-                    initial_landmark(stream.sensor.kind, &noise, &pose, &o.z).ok_or_else(|| {
-                        invalid(
-                            stream,
-                            format!("step {k}: observation {:?} has no inverse", o.z),
-                        )
-                    })?;
+                let l = initial_landmark(*sensor_kind, noise, &pose, &o.z).ok_or_else(|| {
+                    invalid(
+                        stream,
+                        format!("step {k}: observation {:?} has no inverse", o.z),
+                    )
+                })?;
                 slot.insert(Value::Point2(l));
             }
         }

@@ -27,11 +27,9 @@
 
 use crate::error::{DatasetError, ParseError};
 use crate::stream_parse::{PiecewiseCursor, Record, check_time_order, file_in, whitespace_records};
-use diptych_core::stream::{
-    GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion,
-};
+use diptych_core::stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream};
 use diptych_geometry::Se2;
-use diptych_models::{Control, wrap_angle};
+use diptych_models::{AnyMotionModel, Control, VelocityControl, VelocityModel, wrap_angle};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -108,8 +106,8 @@ pub struct MrclamRead {
 }
 
 /// The velocity motion of the MRCLAM robots with [`ALPHAS`].
-pub fn mrclam_motion() -> StreamMotion {
-    StreamMotion::Velocity { alphas: ALPHAS }
+pub fn mrclam_motion() -> AnyMotionModel {
+    AnyMotionModel::Velocity(VelocityModel::new(ALPHAS).expect("the MRCLAM alphas are valid"))
 }
 
 /// The barcode camera: range-bearing, up to [`MAX_RANGE`], [`HALF_FOV`].
@@ -219,7 +217,7 @@ pub fn parse_mrclam(
         initial_covariance: Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-4)),
         initial_time: start - epoch,
         motion: mrclam_motion(),
-        sensor: mrclam_sensor(),
+        sensor: Some(mrclam_sensor()),
         steps,
         truth: Some(truth),
     };
@@ -397,10 +395,12 @@ fn build_steps(
         let controls = cursor
             .pieces(previous, time)
             .into_iter()
-            .map(|(k, dt)| Control::Velocity {
-                v: odometry[k].1,
-                omega: odometry[k].2,
-                dt,
+            .map(|(k, dt)| {
+                Control::Velocity(VelocityControl {
+                    v: odometry[k].1,
+                    omega: odometry[k].2,
+                    dt,
+                })
             })
             .collect();
         previous = time;

@@ -14,7 +14,7 @@
 //!   increment `delta_true * Exp(n)`, `n ~ N(0, diag(odometry_sigmas^2))`.
 //!   This is the usual "measured = true + noise" convention: the true path
 //!   is the commanded one (up to `gamma`), the controls are noisy. The
-//!   stream's [`StreamMotion`] declares the nominal noise; the noise actually
+//!   stream's motion model declares the nominal noise; the noise actually
 //!   applied has its standard deviations multiplied by
 //!   [`SimConfig::noise_scale`] (0 gives exact controls, 2 an estimator
 //!   that underestimates its motion noise by a factor 2).
@@ -34,13 +34,11 @@
 //! from their own [`ChaCha8Rng`] stream of [`SimConfig::seed`], so changing
 //! the motion noise does not move the landmarks.
 
-use diptych_core::stream::{
-    GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion,
-};
+use diptych_core::stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::motion::{VelocityControl, VelocityModel};
+use diptych_models::motion::{OdometryControl, OdometryModel, VelocityControl, VelocityModel};
 use diptych_models::noise::standard_normal;
-use diptych_models::{Control, MeasurementModel, MotionModel};
+use diptych_models::{AnyMotionModel, Control, MeasurementModel, MotionModel};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -561,10 +559,8 @@ pub fn simulate(config: &SimConfig) -> Result<Stream, SimConfigError> {
         });
     }
     let motion = match config.control {
-        ControlKind::Velocity => StreamMotion::Velocity {
-            alphas: config.alphas,
-        },
-        ControlKind::Odometry => StreamMotion::Odometry,
+        ControlKind::Velocity => AnyMotionModel::Velocity(models.nominal),
+        ControlKind::Odometry => AnyMotionModel::Odometry(OdometryModel),
     };
     Ok(Stream {
         name: format!("sim-{}-seed{}", config.world.name, config.seed),
@@ -573,10 +569,10 @@ pub fn simulate(config: &SimConfig) -> Result<Stream, SimConfigError> {
         initial_time: 0.0,
         motion,
         // The sensor as simulated: its detection probability within range.
-        sensor: Sensor {
+        sensor: Some(Sensor {
             detection_probability: Some(config.detection_probability),
             ..config.sensor
-        },
+        }),
         steps,
         truth: Some(GroundTruth {
             poses,
@@ -613,11 +609,11 @@ fn drive(
                 pose = exact
                     .predict(&pose, u)
                     .compose(&Se2::new(0.0, 0.0, gamma * u.dt));
-                controls.push(Control::Velocity {
+                controls.push(Control::Velocity(VelocityControl {
                     v: u.v + s * var_v.sqrt() * standard_normal(rng),
                     omega: u.omega + s * var_omega.sqrt() * standard_normal(rng),
                     dt: u.dt,
-                });
+                }));
             }
             (pose, controls)
         }
@@ -636,10 +632,10 @@ fn drive(
             let measured = delta.retract(&noise);
             (
                 next,
-                vec![Control::Odometry {
+                vec![Control::Odometry(OdometryControl {
                     delta: measured,
                     covariance,
-                }],
+                })],
             )
         }
     }

@@ -29,11 +29,11 @@
 
 use crate::error::{DatasetError, ParseError};
 use crate::stream_parse::{PiecewiseCursor, check_time_order, csv_records, file_in};
-use diptych_core::stream::{
-    GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion,
-};
+use diptych_core::stream::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream};
 use diptych_geometry::Se2;
-use diptych_models::{Control, wrap_angle};
+use diptych_models::{
+    AckermannControl, AckermannGeometry, AckermannModel, AnyMotionModel, Control, wrap_angle,
+};
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use std::f64::consts::FRAC_PI_2;
 use std::path::Path;
@@ -78,15 +78,17 @@ pub struct VictoriaParkText<'a> {
 
 /// The Ackermann motion of the Victoria Park car, with the noise defaults
 /// documented on [`SIGMA_SPEED`] and [`SIGMA_STEERING`].
-pub fn victoria_park_motion() -> StreamMotion {
-    StreamMotion::Ackermann {
-        sigma_speed: SIGMA_SPEED,
-        sigma_steering: SIGMA_STEERING,
+pub fn victoria_park_motion() -> AnyMotionModel {
+    let geometry = AckermannGeometry {
         wheelbase: WHEELBASE,
         encoder_offset: ENCODER_OFFSET,
         laser_forward: LASER_FORWARD,
         laser_left: LASER_LEFT,
-    }
+    };
+    AnyMotionModel::Ackermann(
+        AckermannModel::new(geometry, SIGMA_SPEED, SIGMA_STEERING)
+            .expect("the Victoria Park constants are valid"),
+    )
 }
 
 /// The tree detector: range-bearing, 0 to 75 m, the front half plane.
@@ -169,7 +171,7 @@ pub fn parse_victoria_park(
         )),
         initial_time,
         motion: victoria_park_motion(),
-        sensor: victoria_park_sensor(),
+        sensor: Some(victoria_park_sensor()),
         steps,
         truth: Some(truth),
     })
@@ -332,10 +334,12 @@ fn build_steps(
             let controls = cursor
                 .pieces(previous, scan.time)
                 .into_iter()
-                .map(|(k, dt)| Control::Ackermann {
-                    speed: controls[k].speed,
-                    steering: controls[k].steering,
-                    dt,
+                .map(|(k, dt)| {
+                    Control::Ackermann(AckermannControl {
+                        speed: controls[k].speed,
+                        steering: controls[k].steering,
+                        dt,
+                    })
                 })
                 .collect();
             previous = scan.time;

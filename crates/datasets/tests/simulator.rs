@@ -4,7 +4,7 @@
 use diptych_core::{SensorKind, Stream};
 use diptych_datasets::simulator::{ControlKind, SIM_WORLDS, SimConfig, SimWorld, simulate};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{Control, MeasurementModel, MotionModel, RangeBearing2};
+use diptych_models::{Control, MeasurementModel, MotionModel, RangeBearing2, VelocityControl};
 
 fn run(config: &SimConfig) -> Stream {
     simulate(config).expect("valid configuration")
@@ -32,7 +32,7 @@ fn truth_poses(s: &Stream) -> Vec<Se2> {
 }
 
 fn dead_reckon(s: &Stream) -> Vec<Se2> {
-    let model = s.motion.model().expect("model");
+    let model = s.motion;
     let mut pose = s.initial_pose;
     let mut out = vec![pose];
     for st in &s.steps {
@@ -84,13 +84,22 @@ fn noise_free_controls_and_observations_are_exact() {
                 "{kind:?}: dead reckoning leaves the truth"
             );
         }
-        let model = RangeBearing2::new(s.sensor.noise().expect("noise"));
+        let model = RangeBearing2::new(
+            s.landmark_sensor()
+                .expect("landmark sensor")
+                .noise()
+                .expect("noise"),
+        );
         for (k, st) in s.steps.iter().enumerate() {
             let pose = truth.poses[k + 1].expect("pose");
             let visible = truth
                 .landmarks
                 .values()
-                .filter(|l| s.sensor.sees(&pose.inverse_act(l)))
+                .filter(|l| {
+                    s.landmark_sensor()
+                        .expect("landmark sensor")
+                        .sees(&pose.inverse_act(l))
+                })
                 .count();
             assert_eq!(
                 st.observations.len(),
@@ -126,12 +135,20 @@ fn detections_respect_range_and_field_of_view() {
         for o in &st.observations {
             if let Some(id) = o.landmark {
                 let d = pose.inverse_act(&truth.landmarks[&id]);
-                assert!(d.norm() <= s.sensor.max_range && d.norm() >= s.sensor.min_range);
-                assert!(d.y.atan2(d.x).abs() <= s.sensor.half_fov);
+                assert!(
+                    d.norm() <= s.landmark_sensor().expect("landmark sensor").max_range
+                        && d.norm() >= s.landmark_sensor().expect("landmark sensor").min_range
+                );
+                assert!(
+                    d.y.atan2(d.x).abs() <= s.landmark_sensor().expect("landmark sensor").half_fov
+                );
                 seen += 1;
             } else {
-                assert!(o.z.x >= s.sensor.min_range && o.z.x <= s.sensor.max_range);
-                assert!(o.z.y.abs() <= s.sensor.half_fov);
+                assert!(
+                    o.z.x >= s.landmark_sensor().expect("landmark sensor").min_range
+                        && o.z.x <= s.landmark_sensor().expect("landmark sensor").max_range
+                );
+                assert!(o.z.y.abs() <= s.landmark_sensor().expect("landmark sensor").half_fov);
             }
         }
         let bearings: Vec<f64> = st.observations.iter().map(|o| o.z.y).collect();
@@ -211,7 +228,11 @@ fn noise_scale_scales_the_applied_noise() {
         let mut n = 0.0;
         for (a, b) in s.steps.iter().zip(&exact.steps) {
             for (u, w) in a.controls.iter().zip(&b.controls) {
-                if let (Control::Velocity { v, .. }, Control::Velocity { v: v0, .. }) = (u, w) {
+                if let (
+                    Control::Velocity(VelocityControl { v, .. }),
+                    Control::Velocity(VelocityControl { v: v0, .. }),
+                ) = (u, w)
+                {
                     sum += (v - v0).powi(2);
                     n += 1.0;
                 }

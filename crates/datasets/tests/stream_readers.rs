@@ -11,7 +11,7 @@ use diptych_datasets::victoria::{
 };
 use diptych_datasets::{DatasetError, ParseError};
 use diptych_geometry::Se2;
-use diptych_models::{Control, MotionModel, wrap_angle};
+use diptych_models::{AckermannControl, Control, MotionModel, VelocityControl, wrap_angle};
 use std::path::Path;
 
 fn victoria() -> Stream {
@@ -29,7 +29,7 @@ fn mrclam() -> Stream {
 }
 
 fn dead_reckon(stream: &Stream) -> Vec<Se2> {
-    let model = stream.motion.model().expect("valid motion model");
+    let model = stream.motion;
     let mut pose = stream.initial_pose;
     let mut path = vec![pose];
     for step in &stream.steps {
@@ -82,11 +82,11 @@ fn victoria_park_controls_cover_time_and_distance() {
     let mut distance = 0.0;
     let mut duration = 0.0;
     for u in s.steps.iter().flat_map(|st| &st.controls) {
-        let Control::Ackermann {
+        let Control::Ackermann(AckermannControl {
             speed,
             steering,
             dt,
-        } = *u
+        }) = *u
         else {
             panic!("not an Ackermann control: {u:?}");
         };
@@ -174,11 +174,11 @@ fn mrclam_measurements_agree_with_vicon() {
     }
     let (rms_range, rms_bearing) = ((range2 / n).sqrt(), (bearing2 / n).sqrt());
     assert!(
-        rms_range < s.sensor.covariance[(0, 0)].sqrt(),
+        rms_range < s.landmark_sensor().expect("landmark sensor").covariance[(0, 0)].sqrt(),
         "range rms {rms_range}"
     );
     assert!(
-        rms_bearing < s.sensor.covariance[(1, 1)].sqrt(),
+        rms_bearing < s.landmark_sensor().expect("landmark sensor").covariance[(1, 1)].sqrt(),
         "bearing rms {rms_bearing}"
     );
 }
@@ -246,7 +246,7 @@ fn victoria_park_splits_controls_at_scan_times() {
             st.controls
                 .iter()
                 .map(|u| match u {
-                    Control::Ackermann { dt, .. } => *dt,
+                    Control::Ackermann(AckermannControl { dt, .. }) => *dt,
                     _ => f64::NAN,
                 })
                 .collect()
@@ -333,7 +333,7 @@ fn mrclam_drops_robots_and_unknown_barcodes() {
     assert!((s.initial_time - 1.0).abs() < 1e-12);
     // Controls of step 3 (100.7 .. 100.8 s): the second odometry row for 0.1 s.
     match s.steps[2].controls.as_slice() {
-        [Control::Velocity { v, omega, dt }] => {
+        [Control::Velocity(VelocityControl { v, omega, dt })] => {
             assert_eq!((*v, *omega), (0.1, 0.2));
             assert!((dt - 0.1).abs() < 1e-9);
         }

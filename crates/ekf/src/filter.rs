@@ -152,8 +152,8 @@ impl OnlineEstimator for EkfSlam {
 
 impl Filter {
     fn new(stream: &Stream) -> Result<Self, SetupError> {
-        let motion = stream.motion.model()?;
-        let sensor = stream.sensor.model()?;
+        let motion = stream.motion;
+        let sensor = stream.landmark_sensor()?.model()?;
         stream.validate_inputs()?;
         let pose = stream.initial_pose;
         let capacity = POSE + 2 * INITIAL_LANDMARK_CAPACITY;
@@ -528,18 +528,19 @@ impl Filter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use diptych_core::{Sensor, SensorKind, StreamMotion};
+    use diptych_core::{Sensor, SensorKind};
     use diptych_geometry::numerical::jacobian_vector;
+    use diptych_models::{OdometryModel, VelocityControl, VelocityModel};
     use nalgebra::{Vector3, Vector5};
 
-    fn filter(kind: SensorKind, motion: StreamMotion) -> Filter {
+    fn filter(kind: SensorKind, motion: AnyMotionModel) -> Filter {
         let stream = Stream {
             name: "unit".into(),
             initial_pose: Se2::new(1.0, -2.0, 2.8),
             initial_covariance: Matrix3::from_diagonal(&Vector3::new(0.1, 0.2, 0.05)),
             initial_time: 0.0,
             motion,
-            sensor: Sensor {
+            sensor: Some(Sensor {
                 kind,
                 covariance: Matrix2::new(0.04, 0.0, 0.0, 0.01),
                 min_range: 0.0,
@@ -547,7 +548,7 @@ mod tests {
                 half_fov: std::f64::consts::PI,
                 reliable_range: None,
                 detection_probability: None,
-            },
+            }),
             steps: Vec::new(),
             truth: None,
         };
@@ -558,7 +559,7 @@ mod tests {
 
     /// `h` as a function of the world-frame state `[x, y, theta, lx, ly]`.
     fn measurement_jacobian_matches_central_differences(kind: SensorKind) {
-        let f = filter(kind, StreamMotion::Odometry);
+        let f = filter(kind, AnyMotionModel::Odometry(OdometryModel));
         let innovation = f
             .innovation(&Vector2::new(4.1, 0.65), 0)
             .expect("positive definite");
@@ -593,15 +594,15 @@ mod tests {
     /// correlated landmarks, updating the middle one.
     #[test]
     fn update_matches_the_dense_joseph_form_and_stays_symmetric() {
-        let motion = StreamMotion::Velocity {
-            alphas: [0.1, 0.01, 0.01, 0.1, 0.01, 0.01],
-        };
+        let motion = AnyMotionModel::Velocity(
+            VelocityModel::new([0.1, 0.01, 0.01, 0.1, 0.01, 0.01]).expect("valid alphas"),
+        );
         let mut f = filter(SensorKind::RangeBearing, motion);
-        let control = Control::Velocity {
+        let control = Control::Velocity(VelocityControl {
             v: 1.0,
             omega: 0.3,
             dt: 0.5,
-        };
+        });
         f.predict(&control).expect("matching control");
         assert!(f.augment(&Vector2::new(6.0, -0.4), 11));
         f.predict(&control).expect("matching control");
@@ -639,15 +640,15 @@ mod tests {
     /// already there and writes the new rows and columns as before.
     #[test]
     fn growing_the_storage_keeps_the_covariance() {
-        let motion = StreamMotion::Velocity {
-            alphas: [0.1, 0.01, 0.01, 0.1, 0.01, 0.01],
-        };
+        let motion = AnyMotionModel::Velocity(
+            VelocityModel::new([0.1, 0.01, 0.01, 0.1, 0.01, 0.01]).expect("valid alphas"),
+        );
         let mut f = filter(SensorKind::RangeBearing, motion);
-        let control = Control::Velocity {
+        let control = Control::Velocity(VelocityControl {
             v: 1.0,
             omega: 0.2,
             dt: 0.5,
-        };
+        });
         let initial_capacity = f.storage.nrows();
         for id in 0..40u64 {
             f.predict(&control).expect("matching control");
@@ -675,15 +676,15 @@ mod tests {
 
     #[test]
     fn world_frame_motion_jacobian_and_cross_covariance() {
-        let motion = StreamMotion::Velocity {
-            alphas: [0.1, 0.01, 0.01, 0.1, 0.01, 0.01],
-        };
+        let motion = AnyMotionModel::Velocity(
+            VelocityModel::new([0.1, 0.01, 0.01, 0.1, 0.01, 0.01]).expect("valid alphas"),
+        );
         let mut f = filter(SensorKind::RangeBearing, motion);
-        let control = Control::Velocity {
+        let control = Control::Velocity(VelocityControl {
             v: 1.5,
             omega: 0.4,
             dt: 0.5,
-        };
+        });
         let pose = f.pose();
         let before = f.covariance().clone_owned();
         let g_numeric = jacobian_vector(

@@ -7,7 +7,7 @@ use diptych_core::{Association, Exclusion, Gates};
 use diptych_core::{Observation, OnlineEstimator, SetupError, Step, Stream};
 use diptych_ekf::{EkfConfig, EkfSlam};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::Control;
+use diptych_models::{Control, VelocityControl};
 use nalgebra::{SymmetricEigen, Vector2};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -275,11 +275,11 @@ fn bad_input_gives_typed_errors() {
         looked: true,
         scan: None,
         time: 1.0,
-        controls: vec![Control::Velocity {
+        controls: vec![Control::Velocity(VelocityControl {
             v: 1.0,
             omega: 0.0,
             dt: 0.1,
-        }],
+        })],
         observations: Vec::new(),
     };
     let error = ekf
@@ -293,7 +293,11 @@ fn bad_input_gives_typed_errors() {
     });
     assert!(ekf.step(&not_finite).is_err());
     let mut bad_sensor = stream.clone();
-    bad_sensor.sensor.covariance[(0, 0)] = -1.0;
+    bad_sensor
+        .sensor
+        .as_mut()
+        .expect("landmark sensor")
+        .covariance[(0, 0)] = -1.0;
     assert!(matches!(ekf.reset(&bad_sensor), Err(SetupError::Noise(_))));
     assert!(ekf.step(&stream.steps[0]).is_err());
     assert_eq!(ekf.estimate().trajectory.len(), 0);

@@ -234,8 +234,9 @@ fn observed_landmarks(stream: &Stream, truth: &GroundTruth) -> BTreeMap<u64, Vec
 #[cfg(test)]
 mod tests {
     use super::*;
-    use diptych_core::{Observation, Sensor, SensorKind, Step, StreamMotion};
+    use diptych_core::{Observation, Sensor, SensorKind, Step};
     use diptych_geometry::LieGroup;
+    use diptych_models::{AnyMotionModel, OdometryModel};
     use nalgebra::{Matrix2, Matrix3};
 
     const D: f64 = 0.1;
@@ -265,8 +266,8 @@ mod tests {
             initial_pose: Se2::identity(),
             initial_covariance: Matrix3::identity() * 1e-6,
             initial_time: 0.0,
-            motion: StreamMotion::Odometry,
-            sensor: Sensor {
+            motion: AnyMotionModel::Odometry(OdometryModel),
+            sensor: Some(Sensor {
                 kind: SensorKind::RangeBearing,
                 covariance: Matrix2::identity() * 0.01,
                 min_range: 0.0,
@@ -274,7 +275,7 @@ mod tests {
                 half_fov: std::f64::consts::PI,
                 reliable_range: None,
                 detection_probability: None,
-            },
+            }),
             steps,
             truth: Some(truth),
         }

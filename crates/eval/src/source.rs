@@ -18,12 +18,14 @@
 //!   recorded data and is rejected.
 
 use crate::EvalError;
-use diptych_core::{Stream, StreamMotion};
+use diptych_core::Stream;
 use diptych_datasets::simulator::{SIM_WORLDS, SimConfig, SimWorld, simulate};
 use diptych_datasets::stream_embedded::{EMBEDDED_STREAMS, embedded_stream};
 use diptych_geometry::LieGroup;
 use diptych_models::noise::{sample_semidefinite, standard_normal};
-use diptych_models::{Control, VelocityControl, VelocityModel};
+use diptych_models::{
+    AckermannControl, AnyMotionModel, Control, IncrementControl, OdometryControl, RotTransRotModel,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -128,43 +130,39 @@ pub fn perturbed(stream: &Stream, noise_scale: f64, seed: u64) -> Stream {
 /// final-rotation noise), to speed and steering for the Ackermann model.
 fn perturb_control(
     control: &Control,
-    motion: &StreamMotion,
+    motion: &AnyMotionModel,
     extra: f64,
     rng: &mut ChaCha8Rng,
 ) -> Control {
-    match (*control, *motion) {
-        (Control::Odometry { delta, covariance }, _) => Control::Odometry {
-            delta: delta.retract(&(sample_semidefinite(&covariance, rng) * extra)),
-            covariance,
-        },
-        (Control::Velocity { v, omega, dt }, StreamMotion::Velocity { alphas }) => {
-            let Ok(model) = VelocityModel::new(alphas) else {
-                return *control;
-            };
-            let u = model.perturbed_control(&VelocityControl { v, omega, dt }, extra, rng);
-            Control::Velocity {
-                v: u.v,
-                omega: u.omega,
-                dt,
-            }
+    match (control, motion) {
+        (Control::Odometry(u), _) => Control::Odometry(OdometryControl {
+            delta: u
+                .delta
+                .retract(&(sample_semidefinite(&u.covariance, rng) * extra)),
+            covariance: u.covariance,
+        }),
+        (Control::Velocity(u), AnyMotionModel::Velocity(model)) => {
+            Control::Velocity(model.perturbed_control(u, extra, rng))
         }
-        (
-            Control::Ackermann {
-                speed,
-                steering,
-                dt,
-            },
-            StreamMotion::Ackermann {
-                sigma_speed,
-                sigma_steering,
-                ..
-            },
-        ) => Control::Ackermann {
-            speed: speed + extra * sigma_speed * standard_normal(rng),
-            steering: steering + extra * sigma_steering * standard_normal(rng),
-            dt,
-        },
-        (other, _) => other,
+        (Control::Ackermann(u), AnyMotionModel::Ackermann(model)) => {
+            let (sigma_speed, sigma_steering) = model.sigmas();
+            Control::Ackermann(AckermannControl {
+                speed: u.speed + extra * sigma_speed * standard_normal(rng),
+                steering: u.steering + extra * sigma_steering * standard_normal(rng),
+                dt: u.dt,
+            })
+        }
+        (Control::Increment(u), AnyMotionModel::RotTransRot(model)) => {
+            let parts = RotTransRotModel::decompose(&u.delta);
+            let variances = model.part_variances(u);
+            let noisy = std::array::from_fn(|k| {
+                parts[k] + extra * variances[k].sqrt() * standard_normal(rng)
+            });
+            Control::Increment(IncrementControl {
+                delta: RotTransRotModel::compose_parts(noisy),
+            })
+        }
+        (other, _) => *other,
     }
 }
 
@@ -172,10 +170,11 @@ fn perturb_control(
 mod tests {
     use super::*;
     use diptych_geometry::Se2;
+    use diptych_models::{OdometryModel, VelocityControl, VelocityModel};
     use nalgebra::Matrix3;
 
     /// The simulated loop with every control replaced by `control` under `motion`.
-    fn stream_of(control: Control, motion: StreamMotion) -> Stream {
+    fn stream_of(control: Control, motion: AnyMotionModel) -> Stream {
         let mut stream = simulate(&SimConfig::default()).expect("simulates");
         stream.motion = motion;
         for step in &mut stream.steps {
@@ -193,14 +192,18 @@ mod tests {
         // x and y perfectly correlated and no heading noise: not positive
         // definite; every perturbation is a translation along x = y.
         let covariance = Matrix3::new(0.04, 0.04, 0.0, 0.04, 0.04, 0.0, 0.0, 0.0, 0.0);
-        let control = Control::Odometry {
+        let control = Control::Odometry(OdometryControl {
             delta: Se2::identity(),
             covariance,
-        };
-        let noisy = perturbed(&stream_of(control, StreamMotion::Odometry), 2.0, 5);
+        });
+        let noisy = perturbed(
+            &stream_of(control, AnyMotionModel::Odometry(OdometryModel)),
+            2.0,
+            5,
+        );
         let mut moved = 0;
         for c in controls(&noisy) {
-            let Control::Odometry { delta, .. } = c else {
+            let Control::Odometry(OdometryControl { delta, .. }) = c else {
                 panic!("an odometry control");
             };
             let (x, y) = (delta.x(), delta.y());
@@ -214,16 +217,19 @@ mod tests {
     fn velocity_controls_carry_the_final_rotation_noise() {
         // Only the final-rotation term: var(gamma) = a5 v^2 = 0.01.
         let alphas = [0.0, 0.0, 0.0, 0.0, 0.01, 0.0];
-        let control = Control::Velocity {
+        let control = Control::Velocity(VelocityControl {
             v: 1.0,
             omega: 0.0,
             dt: 1.0,
-        };
-        let stream = stream_of(control, StreamMotion::Velocity { alphas });
+        });
+        let stream = stream_of(
+            control,
+            AnyMotionModel::Velocity(VelocityModel::new(alphas).expect("valid alphas")),
+        );
         let noisy = perturbed(&stream, 2.0, 9);
         let omegas: Vec<f64> = controls(&noisy)
             .map(|c| match c {
-                Control::Velocity { omega, .. } => *omega,
+                Control::Velocity(VelocityControl { omega, .. }) => *omega,
                 _ => f64::NAN,
             })
             .collect();

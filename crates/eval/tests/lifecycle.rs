@@ -3,10 +3,11 @@
 //! is an error, a control the motion model does not interpret is an error,
 //! and a reset to another stream takes that stream's models.
 
-use diptych_core::{OnlineEstimator, SetupError, Stream, StreamMotion};
+use diptych_core::{OnlineEstimator, SetupError, Stream};
 use diptych_datasets::simulator::{ControlKind, SimConfig, simulate};
 use diptych_ekf::{EkfConfig, EkfSlam};
 use diptych_fastslam::{FastSlam, FastSlamConfig};
+use diptych_models::{AnyMotionModel, OdometryModel};
 use diptych_smoother::isam2::{Isam2Estimator, Isam2EstimatorConfig};
 
 fn stream(control: ControlKind) -> Stream {
@@ -31,14 +32,17 @@ fn estimators(built_on: &Stream) -> Vec<Box<dyn OnlineEstimator>> {
 }
 
 #[test]
-fn a_stream_whose_motion_parameters_are_invalid_fails_reset_and_every_later_step() {
+fn a_stream_whose_controls_its_motion_model_does_not_consume_fails_reset_and_every_later_step() {
     let good = stream(ControlKind::Velocity);
     let mut bad = good.clone();
-    bad.motion = StreamMotion::Velocity { alphas: [-1.0; 6] };
+    bad.motion = AnyMotionModel::Odometry(OdometryModel);
     for mut estimator in estimators(&good) {
         let name = estimator.name().to_string();
         let error = estimator.reset(&bad).expect_err(&name);
-        assert!(matches!(error, SetupError::Motion(_)), "{name}: {error}");
+        assert!(
+            matches!(error, SetupError::InvalidStream(_)),
+            "{name}: {error}"
+        );
         assert!(estimator.step(&good.steps[0]).is_err(), "{name}");
     }
 }

@@ -8,7 +8,7 @@ use diptych_fastslam::{FastSlam, FastSlamConfig, Landmark, LandmarkMap};
 use diptych_geometry::Se2;
 use diptych_models::{
     AnyMotionModel, AnySensorModel, Control, Gaussian, MeasurementModel, RangeBearing2,
-    VelocityModel,
+    VelocityControl, VelocityModel,
 };
 use nalgebra::{Matrix2, Vector2};
 use rand::{RngExt, SeedableRng};
@@ -56,11 +56,11 @@ fn bench_step(c: &mut Criterion) {
         let base = FastSlamConfig::default();
         let map = landmark_field(count, base.cell_size());
         let start = Se2::new(0.0, 0.0, 0.0);
-        let control = Control::Velocity {
+        let control = Control::Velocity(VelocityControl {
             v: 1.0,
             omega: 0.1,
             dt: 0.5,
-        };
+        });
         let pose = diptych_models::MotionModel::predict(&motion, &start, &control);
         let mut seen: Vec<u64> = map.within(&pose.translation, 8.0);
         seen.truncate(5);

@@ -9,7 +9,7 @@ use diptych_fastslam::{FastSlam, FastSlamConfig, Landmark, LandmarkMap};
 use diptych_geometry::Se2;
 use diptych_models::{
     AnyMotionModel, AnySensorModel, Control, Gaussian, MeasurementModel, MotionModel,
-    RangeBearing2, VelocityModel,
+    RangeBearing2, VelocityControl, VelocityModel,
 };
 use nalgebra::{Matrix2, Vector2};
 use rand::{RngExt, SeedableRng};
@@ -82,11 +82,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut filter = FastSlam::with_models(config, motion, measurement, sensor, start)?;
     filter.set_shared_map(&map);
     let shared = report("100 particles sharing it") - base;
-    let control = Control::Velocity {
+    let control = Control::Velocity(VelocityControl {
         v: 1.0,
         omega: 0.1,
         dt: 0.5,
-    };
+    });
     let pose = motion.predict(&start, &control);
     let mut seen = map.within(&pose.translation, 8.0);
     seen.truncate(5);

@@ -122,14 +122,14 @@ impl FastSlam {
     /// A filter for `stream`: the motion model from [`Stream::motion`], the
     /// measurement model from [`Stream::sensor`], particles at the initial pose.
     pub fn from_stream(config: FastSlamConfig, stream: &Stream) -> Result<Self, SetupError> {
-        let motion = stream.motion.model()?;
-        let measurement = stream.sensor.model()?;
+        let sensor = *stream.landmark_sensor()?;
+        let measurement = sensor.model()?;
         stream.validate_inputs()?;
         Self::with_models(
             config,
-            motion,
+            stream.motion,
             measurement,
-            stream.sensor,
+            sensor,
             stream.initial_pose,
         )
     }
@@ -466,10 +466,11 @@ impl OnlineEstimator for FastSlam {
     /// filter with [`FastSlam::from_stream`] for another kind of stream).
     fn reset(&mut self, stream: &Stream) -> Result<(), SetupError> {
         self.ready = false;
-        self.motion = stream.motion.model()?;
-        self.measurement = stream.sensor.model()?;
+        let sensor = *stream.landmark_sensor()?;
+        self.motion = stream.motion;
+        self.measurement = sensor.model()?;
         stream.validate_inputs()?;
-        self.sensor = stream.sensor;
+        self.sensor = sensor;
         self.restart(stream.initial_pose);
         self.ready = true;
         Ok(())

@@ -1,8 +1,9 @@
 //! Bad input gives typed errors.
 
-use diptych_core::{Association, OnlineEstimator, SetupError, StreamMotion};
+use diptych_core::{Association, OnlineEstimator, SetupError};
 use diptych_datasets::simulator::{ControlKind, SimConfig, simulate};
 use diptych_fastslam::{FastSlam, FastSlamConfig};
+use diptych_models::{AnyMotionModel, OdometryModel};
 
 #[test]
 fn invalid_configs_and_sensors_are_rejected() {
@@ -16,18 +17,20 @@ fn invalid_configs_and_sensors_are_rejected() {
         Err(SetupError::Config(_))
     ));
     let mut bad_sensor = stream.clone();
-    bad_sensor.sensor.covariance[(0, 0)] = -1.0;
+    bad_sensor
+        .sensor
+        .as_mut()
+        .expect("landmark sensor")
+        .covariance[(0, 0)] = -1.0;
     assert!(matches!(
         FastSlam::from_stream(FastSlamConfig::default(), &bad_sensor),
         Err(SetupError::Noise(_))
     ));
     let mut bad_motion = stream.clone();
-    bad_motion.motion = StreamMotion::Velocity {
-        alphas: [f64::NAN; 6],
-    };
+    bad_motion.motion = AnyMotionModel::Odometry(OdometryModel);
     assert!(matches!(
         FastSlam::from_stream(FastSlamConfig::default(), &bad_motion),
-        Err(SetupError::Motion(_))
+        Err(SetupError::InvalidStream(_))
     ));
 }
 

@@ -4,7 +4,9 @@
 use diptych_core::{Association, Observation, Sensor, SensorKind, Step};
 use diptych_fastslam::{FastSlam, FastSlamConfig, FastSlamVersion, Landmark, LandmarkMap};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{AnyMotionModel, Control, MeasurementModel, motion::OdometryModel};
+use diptych_models::{
+    AnyMotionModel, Control, MeasurementModel, OdometryControl, motion::OdometryModel,
+};
 use nalgebra::{Matrix2, Matrix3, Vector2};
 
 const PARTICLES: usize = 20_000;
@@ -76,10 +78,10 @@ fn frequencies(version: FastSlamVersion) -> ([f64; 3], [f64; 3]) {
         looked: true,
         scan: None,
         time: 1.0,
-        controls: vec![Control::Odometry {
+        controls: vec![Control::Odometry(OdometryControl {
             delta: Se2::identity(),
             covariance: Matrix3::identity() * 1e-12,
-        }],
+        })],
         observations: vec![Observation { z, landmark: None }],
     };
     filter.process(&step).expect("valid step");

@@ -43,7 +43,11 @@ fn known(version: FastSlamVersion, particles: usize) -> FastSlamConfig {
 fn an_observation_100_sigma_away_keeps_weights_finite() {
     let mut stream = low_noise_loop(2);
     stream.steps.truncate(40);
-    let sigma_range = stream.sensor.covariance[(0, 0)].sqrt();
+    let sigma_range = stream
+        .landmark_sensor()
+        .expect("landmark sensor")
+        .covariance[(0, 0)]
+        .sqrt();
     // Every observation from step 20 on is pushed 100 sigma out in range.
     for step in &mut stream.steps[20..] {
         for o in &mut step.observations {

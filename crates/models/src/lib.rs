@@ -26,7 +26,8 @@ pub use measurement::{
     AnySensorModel, Point3, Position2, RangeBearing2, RelativePose, RelativePose2, RelativePose3,
 };
 pub use motion::{
-    AckermannControl, AckermannGeometry, AckermannModel, AnyMotionModel, Control, MotionError,
-    MotionModel, OdometryControl, OdometryModel, VelocityControl, VelocityModel, compound,
+    AckermannControl, AckermannGeometry, AckermannModel, AnyMotionModel, Control, IncrementControl,
+    MotionError, MotionModel, OdometryControl, OdometryModel, RotTransRotModel, VelocityControl,
+    VelocityModel, compound,
 };
 pub use noise::{Gaussian, NoiseError};

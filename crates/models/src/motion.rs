@@ -2,40 +2,39 @@
 //! (Probabilistic Robotics 5.3) and the Ackermann vehicle of Victoria Park.
 
 use crate::noise::{sample_semidefinite, standard_normal};
-use diptych_geometry::{LieGroup, Se2};
+use diptych_geometry::{LieGroup, Se2, wrap_angle};
 use nalgebra::{Matrix2, Matrix3, Matrix3x2, SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// One control input, as carried by a dataset's step stream.
+/// One control input, as carried by a dataset's step stream: the control of
+/// one of the motion models, which [`AnyMotionModel`] interprets.
+///
+/// The serde form is externally tagged by the model (`{"Velocity": {"v": ..,
+/// "omega": .., "dt": ..}}`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Control {
-    /// A measured SE2 increment `body_k-1 from body_k` (g2o / iSAM `ODOMETRY`),
-    /// with its covariance in the increment's tangent `[x, y, theta]`.
-    Odometry {
-        /// The increment.
-        delta: Se2,
-        /// Covariance of the increment (right-tangent at `delta`).
-        covariance: Matrix3<f64>,
-    },
-    /// Forward speed `v` (m/s) and turn rate `omega` (rad/s) held for `dt` seconds.
-    Velocity {
-        /// Forward speed, m/s.
-        v: f64,
-        /// Turn rate, rad/s (counter-clockwise positive).
-        omega: f64,
-        /// Duration, s.
-        dt: f64,
-    },
-    /// Rear-left wheel encoder speed and front steering angle held for `dt`
-    /// seconds (Victoria Park car, Guivant and Nebot).
-    Ackermann {
-        /// Encoder speed at the rear-left wheel, m/s.
-        speed: f64,
-        /// Front steering angle, rad (left positive).
-        steering: f64,
-        /// Duration, s.
-        dt: f64,
-    },
+    /// A measured SE2 increment with its own covariance (g2o / iSAM
+    /// `ODOMETRY`), for [`OdometryModel`].
+    Odometry(OdometryControl),
+    /// Forward speed and turn rate held for a duration, for [`VelocityModel`].
+    Velocity(VelocityControl),
+    /// Rear-left wheel encoder speed and front steering angle held for a
+    /// duration (Victoria Park car, Guivant and Nebot), for [`AckermannModel`].
+    Ackermann(AckermannControl),
+    /// A measured SE2 increment whose noise the model supplies (wheel
+    /// odometry of a laser log), for [`RotTransRotModel`].
+    Increment(IncrementControl),
+}
+
+impl Control {
+    /// The duration the control is held, s, for the controls that carry one.
+    pub fn duration(&self) -> Option<f64> {
+        match self {
+            Control::Velocity(u) => Some(u.dt),
+            Control::Ackermann(u) => Some(u.dt),
+            Control::Odometry(_) | Control::Increment(_) => None,
+        }
+    }
 }
 
 /// A planar motion model: predicts the next pose from a pose and a control.
@@ -208,7 +207,7 @@ fn arc_functions(phi: f64) -> [f64; 4] {
 /// covariance is `V M V^T` with `M = diag` of those three variances and `V`
 /// the right-tangent Jacobian of [`VelocityModel::jacobian_control`]; with
 /// `a5 = a6 = 0` it is the book's two-input `V M V^T`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VelocityModel {
     alphas: [f64; 6],
 }
@@ -371,7 +370,7 @@ pub struct AckermannControl {
 /// [`AckermannModel::jacobian_control`]. Steering with
 /// `tan(alpha) H / L >= 1` (about 75 degrees for Victoria Park) is outside
 /// the model and gives a non-finite pose.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AckermannModel {
     geometry: AckermannGeometry,
     sigma_speed: f64,
@@ -514,42 +513,132 @@ impl MotionModel for AckermannModel {
     }
 }
 
-impl From<OdometryControl> for Control {
-    fn from(u: OdometryControl) -> Self {
-        Control::Odometry {
-            delta: u.delta,
-            covariance: u.covariance,
+/// Control of [`RotTransRotModel`]: a measured increment `body_k-1 from
+/// body_k` (the odometry pose at `k - 1` inverted, composed with the one at
+/// `k`); its noise comes from the model.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IncrementControl {
+    /// The increment.
+    pub delta: Se2,
+}
+
+/// Below this translation (m) an increment is a turn in place: its first
+/// rotation is taken as 0 (the direction of travel is undefined).
+const TURN_IN_PLACE: f64 = 1e-6;
+
+/// The odometry motion model of Probabilistic Robotics (tables 5.5-5.6):
+/// an increment is a rotation `rot1`, a translation `trans` along the new
+/// heading and a rotation `rot2`,
+///
+/// ```text
+/// rot1 = atan2(dy, dx),  trans = sqrt(dx^2 + dy^2),  rot2 = dtheta - rot1
+/// ```
+///
+/// in the body frame at `k - 1` (`rot1 = 0` for `trans < 1e-6` m, a turn in
+/// place). Each is perturbed by an independent zero-mean Gaussian of
+/// variance `a1 rot1^2 + a2 trans^2`, `a3 trans^2 + a4 (rot1^2 + rot2^2)`
+/// and `a1 rot2^2 + a2 trans^2` (the book's table 5.6; `a1`: rotation noise
+/// from rotation, `a2`: rotation from translation, `a3`: translation from
+/// translation, `a4`: translation from rotation; units rad^2/rad^2, rad^2/m^2,
+/// m^2/m^2, m^2/rad^2). [`MotionModel::covariance`] is the first-order `V M
+/// V^T` of those variances, which the smoother and the EKF use; FastSLAM
+/// samples the model itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RotTransRotModel {
+    alphas: [f64; 4],
+}
+
+impl RotTransRotModel {
+    /// Model with noise parameters `alpha1..alpha4` (each finite, >= 0).
+    pub fn new(alphas: [f64; 4]) -> Result<Self, MotionError> {
+        for a in alphas {
+            check_non_negative(a, "alpha")?;
         }
+        Ok(Self { alphas })
+    }
+
+    /// The noise parameters `alpha1..alpha4`.
+    pub fn alphas(&self) -> [f64; 4] {
+        self.alphas
+    }
+
+    /// `[rot1, trans, rot2]` of an increment.
+    pub fn decompose(delta: &Se2) -> [f64; 3] {
+        let t = delta.translation;
+        let trans = t.norm();
+        let rot1 = if trans < TURN_IN_PLACE {
+            0.0
+        } else {
+            t.y.atan2(t.x)
+        };
+        [rot1, trans, wrap_angle(delta.theta() - rot1)]
+    }
+
+    /// The increment of `[rot1, trans, rot2]`.
+    pub fn compose_parts([rot1, trans, rot2]: [f64; 3]) -> Se2 {
+        Se2::new(trans * rot1.cos(), trans * rot1.sin(), rot1 + rot2)
+    }
+
+    /// Variances of `rot1`, `trans` and `rot2` (the diagonal of `M`).
+    pub fn part_variances(&self, u: &IncrementControl) -> [f64; 3] {
+        let [a1, a2, a3, a4] = self.alphas;
+        let [rot1, trans, rot2] = Self::decompose(&u.delta);
+        let (r1, t, r2) = (rot1 * rot1, trans * trans, rot2 * rot2);
+        [a1 * r1 + a2 * t, a3 * t + a4 * (r1 + r2), a1 * r2 + a2 * t]
+    }
+
+    /// Right-tangent Jacobian `V` (at the predicted pose) of the predicted
+    /// pose with respect to `[rot1, trans, rot2]`, columns in that order.
+    pub fn jacobian_control(&self, _pose: &Se2, u: &IncrementControl) -> Matrix3<f64> {
+        let [rot1, trans, _] = Self::decompose(&u.delta);
+        let (s, c) = rot1.sin_cos();
+        let d_vector = Matrix3::new(-trans * s, c, 0.0, trans * c, s, 0.0, 1.0, 0.0, 1.0);
+        increment_vector_to_tangent(&u.delta, &d_vector)
     }
 }
 
-impl From<VelocityControl> for Control {
-    fn from(u: VelocityControl) -> Self {
-        Control::Velocity {
-            v: u.v,
-            omega: u.omega,
-            dt: u.dt,
-        }
+impl MotionModel for RotTransRotModel {
+    type Control = IncrementControl;
+
+    fn predict(&self, pose: &Se2, u: &IncrementControl) -> Se2 {
+        pose.compose(&u.delta)
+    }
+
+    fn jacobian_pose(&self, _pose: &Se2, u: &IncrementControl) -> Matrix3<f64> {
+        u.delta.inverse().adjoint()
+    }
+
+    fn covariance(&self, pose: &Se2, u: &IncrementControl) -> Matrix3<f64> {
+        let v = self.jacobian_control(pose, u);
+        let m = Matrix3::from_diagonal(&Vector3::from(self.part_variances(u)));
+        v * m * v.transpose()
+    }
+
+    fn sample<R: rand::Rng + ?Sized>(&self, pose: &Se2, u: &IncrementControl, rng: &mut R) -> Se2 {
+        let parts = Self::decompose(&u.delta);
+        let variances = self.part_variances(u);
+        let noisy = std::array::from_fn(|k| parts[k] + variances[k].sqrt() * standard_normal(rng));
+        pose.compose(&Self::compose_parts(noisy))
     }
 }
 
-impl From<AckermannControl> for Control {
-    fn from(u: AckermannControl) -> Self {
-        Control::Ackermann {
-            speed: u.speed,
-            steering: u.steering,
-            dt: u.dt,
-        }
-    }
-}
-
-/// One of the three motion models, consuming the dataset-level [`Control`].
+/// One of the motion models, consuming the dataset-level [`Control`]: the
+/// one description of a motion model that streams carry and estimators
+/// instantiate.
 ///
 /// A stream's controls are all of the kind its motion model expects (see
-/// [`AnyMotionModel::accepts`]). A control of another kind is a programming
-/// error: debug builds panic on a debug assertion; release builds leave the
-/// pose unchanged (identity Jacobian, zero covariance).
+/// [`AnyMotionModel::check_controls`], which every estimator calls before
+/// predicting). A control of another kind is a programming error: debug
+/// builds panic on a debug assertion; release builds leave the pose
+/// unchanged (identity Jacobian, zero covariance).
+///
+/// The serde form names the model and its parameters (`"Odometry"`,
+/// `{"Velocity": {"alphas": [..6]}}`, `{"Ackermann": {"sigma_speed": ..,
+/// "sigma_steering": .., "wheelbase": .., "encoder_offset": ..,
+/// "laser_forward": .., "laser_left": ..}}`, `{"RotTransRot": {"alphas":
+/// [..4]}}`); reading checks the parameters as the constructors do.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(into = "MotionParameters", try_from = "MotionParameters")]
 pub enum AnyMotionModel {
     /// [`OdometryModel`] for [`Control::Odometry`].
     Odometry(OdometryModel),
@@ -557,13 +646,87 @@ pub enum AnyMotionModel {
     Velocity(VelocityModel),
     /// [`AckermannModel`] for [`Control::Ackermann`].
     Ackermann(AckermannModel),
+    /// [`RotTransRotModel`] for [`Control::Increment`].
+    RotTransRot(RotTransRotModel),
+}
+
+/// The serde form of [`AnyMotionModel`].
+#[derive(Clone, Copy, Serialize, Deserialize)]
+enum MotionParameters {
+    Odometry,
+    Velocity {
+        alphas: [f64; 6],
+    },
+    Ackermann {
+        sigma_speed: f64,
+        sigma_steering: f64,
+        wheelbase: f64,
+        encoder_offset: f64,
+        laser_forward: f64,
+        laser_left: f64,
+    },
+    RotTransRot {
+        alphas: [f64; 4],
+    },
+}
+
+impl From<AnyMotionModel> for MotionParameters {
+    fn from(model: AnyMotionModel) -> Self {
+        match model {
+            AnyMotionModel::Odometry(_) => MotionParameters::Odometry,
+            AnyMotionModel::Velocity(m) => MotionParameters::Velocity { alphas: m.alphas },
+            AnyMotionModel::Ackermann(m) => MotionParameters::Ackermann {
+                sigma_speed: m.sigma_speed,
+                sigma_steering: m.sigma_steering,
+                wheelbase: m.geometry.wheelbase,
+                encoder_offset: m.geometry.encoder_offset,
+                laser_forward: m.geometry.laser_forward,
+                laser_left: m.geometry.laser_left,
+            },
+            AnyMotionModel::RotTransRot(m) => MotionParameters::RotTransRot { alphas: m.alphas },
+        }
+    }
+}
+
+impl TryFrom<MotionParameters> for AnyMotionModel {
+    type Error = MotionError;
+
+    fn try_from(p: MotionParameters) -> Result<Self, MotionError> {
+        Ok(match p {
+            MotionParameters::Odometry => AnyMotionModel::Odometry(OdometryModel),
+            MotionParameters::Velocity { alphas } => {
+                AnyMotionModel::Velocity(VelocityModel::new(alphas)?)
+            }
+            MotionParameters::Ackermann {
+                sigma_speed,
+                sigma_steering,
+                wheelbase,
+                encoder_offset,
+                laser_forward,
+                laser_left,
+            } => AnyMotionModel::Ackermann(AckermannModel::new(
+                AckermannGeometry {
+                    wheelbase,
+                    encoder_offset,
+                    laser_forward,
+                    laser_left,
+                },
+                sigma_speed,
+                sigma_steering,
+            )?),
+            MotionParameters::RotTransRot { alphas } => {
+                AnyMotionModel::RotTransRot(RotTransRotModel::new(alphas)?)
+            }
+        })
+    }
 }
 
 /// A model paired with a control of its kind.
 enum Matched<'a> {
-    Odometry(&'a OdometryModel, OdometryControl),
-    Velocity(&'a VelocityModel, VelocityControl),
-    Ackermann(&'a AckermannModel, AckermannControl),
+    Odometry(&'a OdometryModel, &'a OdometryControl),
+    Velocity(&'a VelocityModel, &'a VelocityControl),
+    Ackermann(&'a AckermannModel, &'a AckermannControl),
+    RotTransRot(&'a RotTransRotModel, &'a IncrementControl),
     Mismatch,
 }
 
@@ -586,34 +749,17 @@ impl AnyMotionModel {
         }
     }
 
-    fn pair(&self, u: &Control) -> Matched<'_> {
-        match (self, *u) {
-            (Self::Odometry(m), Control::Odometry { delta, covariance }) => {
-                Matched::Odometry(m, OdometryControl { delta, covariance })
-            }
-            (Self::Velocity(m), Control::Velocity { v, omega, dt }) => {
-                Matched::Velocity(m, VelocityControl { v, omega, dt })
-            }
-            (
-                Self::Ackermann(m),
-                Control::Ackermann {
-                    speed,
-                    steering,
-                    dt,
-                },
-            ) => Matched::Ackermann(
-                m,
-                AckermannControl {
-                    speed,
-                    steering,
-                    dt,
-                },
-            ),
+    fn pair<'a>(&'a self, u: &'a Control) -> Matched<'a> {
+        match (self, u) {
+            (Self::Odometry(m), Control::Odometry(c)) => Matched::Odometry(m, c),
+            (Self::Velocity(m), Control::Velocity(c)) => Matched::Velocity(m, c),
+            (Self::Ackermann(m), Control::Ackermann(c)) => Matched::Ackermann(m, c),
+            (Self::RotTransRot(m), Control::Increment(c)) => Matched::RotTransRot(m, c),
             _ => Matched::Mismatch,
         }
     }
 
-    fn matched(&self, u: &Control) -> Matched<'_> {
+    fn matched<'a>(&'a self, u: &'a Control) -> Matched<'a> {
         let pair = self.pair(u);
         debug_assert!(
             !matches!(pair, Matched::Mismatch),
@@ -628,36 +774,40 @@ impl MotionModel for AnyMotionModel {
 
     fn predict(&self, pose: &Se2, u: &Control) -> Se2 {
         match self.matched(u) {
-            Matched::Odometry(m, c) => m.predict(pose, &c),
-            Matched::Velocity(m, c) => m.predict(pose, &c),
-            Matched::Ackermann(m, c) => m.predict(pose, &c),
+            Matched::Odometry(m, c) => m.predict(pose, c),
+            Matched::Velocity(m, c) => m.predict(pose, c),
+            Matched::Ackermann(m, c) => m.predict(pose, c),
+            Matched::RotTransRot(m, c) => m.predict(pose, c),
             Matched::Mismatch => *pose,
         }
     }
 
     fn jacobian_pose(&self, pose: &Se2, u: &Control) -> Matrix3<f64> {
         match self.matched(u) {
-            Matched::Odometry(m, c) => m.jacobian_pose(pose, &c),
-            Matched::Velocity(m, c) => m.jacobian_pose(pose, &c),
-            Matched::Ackermann(m, c) => m.jacobian_pose(pose, &c),
+            Matched::Odometry(m, c) => m.jacobian_pose(pose, c),
+            Matched::Velocity(m, c) => m.jacobian_pose(pose, c),
+            Matched::Ackermann(m, c) => m.jacobian_pose(pose, c),
+            Matched::RotTransRot(m, c) => m.jacobian_pose(pose, c),
             Matched::Mismatch => Matrix3::identity(),
         }
     }
 
     fn covariance(&self, pose: &Se2, u: &Control) -> Matrix3<f64> {
         match self.matched(u) {
-            Matched::Odometry(m, c) => m.covariance(pose, &c),
-            Matched::Velocity(m, c) => m.covariance(pose, &c),
-            Matched::Ackermann(m, c) => m.covariance(pose, &c),
+            Matched::Odometry(m, c) => m.covariance(pose, c),
+            Matched::Velocity(m, c) => m.covariance(pose, c),
+            Matched::Ackermann(m, c) => m.covariance(pose, c),
+            Matched::RotTransRot(m, c) => m.covariance(pose, c),
             Matched::Mismatch => Matrix3::zeros(),
         }
     }
 
     fn sample<R: rand::Rng + ?Sized>(&self, pose: &Se2, u: &Control, rng: &mut R) -> Se2 {
         match self.matched(u) {
-            Matched::Odometry(m, c) => m.sample(pose, &c, rng),
-            Matched::Velocity(m, c) => m.sample(pose, &c, rng),
-            Matched::Ackermann(m, c) => m.sample(pose, &c, rng),
+            Matched::Odometry(m, c) => m.sample(pose, c, rng),
+            Matched::Velocity(m, c) => m.sample(pose, c, rng),
+            Matched::Ackermann(m, c) => m.sample(pose, c, rng),
+            Matched::RotTransRot(m, c) => m.sample(pose, c, rng),
             Matched::Mismatch => *pose,
         }
     }

@@ -3,8 +3,9 @@
 
 use diptych_geometry::{LieGroup, Se2, numerical};
 use diptych_models::{
-    AckermannControl, AckermannGeometry, AckermannModel, AnyMotionModel, Control, MotionError,
-    MotionModel, OdometryControl, OdometryModel, VelocityControl, VelocityModel, compound,
+    AckermannControl, AckermannGeometry, AckermannModel, AnyMotionModel, Control, IncrementControl,
+    MotionError, MotionModel, OdometryControl, OdometryModel, RotTransRotModel, VelocityControl,
+    VelocityModel, compound,
 };
 use nalgebra::{Matrix3, SMatrix, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -411,30 +412,143 @@ fn ackermann_samples_match_the_propagated_covariance() {
     }
 }
 
-fn any_models() -> [(AnyMotionModel, Control); 3] {
+fn rot_trans_rot_model() -> RotTransRotModel {
+    RotTransRotModel::new([0.02, 0.01, 0.03, 0.005]).expect("valid alphas")
+}
+
+/// Table 5.6 of Probabilistic Robotics written out in world coordinates:
+/// the pose after `[rot1, trans, rot2]` from `pose`.
+fn book_odometry_step(pose: &Se2, [rot1, trans, rot2]: [f64; 3]) -> Vector3<f64> {
+    let theta = pose.theta();
+    Vector3::new(
+        pose.x() + trans * (theta + rot1).cos(),
+        pose.y() + trans * (theta + rot1).sin(),
+        theta + rot1 + rot2,
+    )
+}
+
+#[test]
+fn rot_trans_rot_decomposes_and_recomposes_the_increment_as_the_book_does() {
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    for _ in 0..100 {
+        let pose = random_pose(&mut rng);
+        let delta = Se2::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        let parts = RotTransRotModel::decompose(&delta);
+        assert!(RotTransRotModel::compose_parts(parts).approx_eq(&delta, 1e-12));
+        let model = rot_trans_rot_model();
+        let u = IncrementControl { delta };
+        assert_same_pose(
+            &model.predict(&pose, &u),
+            &book_odometry_step(&pose, parts),
+            1e-9,
+        );
+        assert_pose_jacobian(&model, &pose, &u);
+    }
+    // A turn in place has no direction of travel: all of it is rot2.
+    let turn = RotTransRotModel::decompose(&Se2::new(0.0, 0.0, 0.4));
+    assert_eq!(turn, [0.0, 0.0, 0.4]);
+}
+
+#[test]
+fn rot_trans_rot_control_jacobian_matches_central_differences() {
+    let model = rot_trans_rot_model();
+    let pose = Se2::new(1.0, -2.0, 0.7);
+    for delta in [Se2::new(0.8, 0.3, 0.2), Se2::new(-0.5, 0.1, -0.4)] {
+        let u = IncrementControl { delta };
+        let parts = RotTransRotModel::decompose(&delta);
+        let predicted = model.predict(&pose, &u);
+        let mut numeric = Matrix3::zeros();
+        for k in 0..3 {
+            let (mut plus, mut minus) = (parts, parts);
+            plus[k] += H;
+            minus[k] -= H;
+            let f = |p| predicted.local(&pose.compose(&RotTransRotModel::compose_parts(p)));
+            numeric.set_column(k, &((f(plus) - f(minus)) / (2.0 * H)));
+        }
+        assert_close(&model.jacobian_control(&pose, &u), &numeric, 1e-7);
+    }
+}
+
+#[test]
+fn rot_trans_rot_samples_match_the_propagated_covariance() {
+    let mut rng = ChaCha8Rng::seed_from_u64(43);
+    let model = RotTransRotModel::new([0.002, 0.001, 0.003, 0.0005]).expect("valid");
+    let pose = Se2::new(3.0, 1.0, -0.4);
+    for delta in [Se2::new(0.5, 0.05, 0.1), Se2::new(0.2, -0.3, -0.6)] {
+        let u = IncrementControl { delta };
+        let predicted = model.predict(&pose, &u);
+        let (mean, cov) =
+            monte_carlo_covariance(&predicted, 20_000, || model.sample(&pose, &u, &mut rng));
+        assert!(mean.amax() < 3e-3, "mean {mean}");
+        assert_covariance_matches(&cov, &model.covariance(&pose, &u));
+    }
+}
+
+#[test]
+fn motion_models_read_back_from_their_serde_form_and_bad_parameters_are_refused() {
+    let models = [
+        AnyMotionModel::Odometry(OdometryModel),
+        AnyMotionModel::Velocity(velocity_model()),
+        AnyMotionModel::Ackermann(ackermann_model()),
+        AnyMotionModel::RotTransRot(rot_trans_rot_model()),
+    ];
+    for model in models {
+        let text = serde_json::to_string(&model).expect("serialises");
+        let back: AnyMotionModel = serde_json::from_str(&text).expect("reads back");
+        assert_eq!(back, model, "{text}");
+    }
+    assert_eq!(
+        serde_json::to_string(&AnyMotionModel::Odometry(OdometryModel)).expect("serialises"),
+        "\"Odometry\""
+    );
+    for bad in [
+        r#"{"Velocity": {"alphas": [-1, 0, 0, 0, 0, 0]}}"#,
+        r#"{"RotTransRot": {"alphas": [0, 0, -0.1, 0]}}"#,
+        r#"{"Ackermann": {"sigma_speed": 0.1, "sigma_steering": 0.1, "wheelbase": 0,
+            "encoder_offset": 0, "laser_forward": 0, "laser_left": 0}}"#,
+    ] {
+        let error = serde_json::from_str::<AnyMotionModel>(bad).expect_err(bad);
+        assert!(
+            error.to_string().contains("motion model parameter"),
+            "{error}"
+        );
+    }
+}
+
+fn any_models() -> [(AnyMotionModel, Control); 4] {
     [
         (
             AnyMotionModel::Odometry(OdometryModel),
-            Control::Odometry {
+            Control::Odometry(OdometryControl {
                 delta: Se2::new(0.5, 0.1, 0.2),
                 covariance: Matrix3::identity() * 0.01,
-            },
+            }),
         ),
         (
             AnyMotionModel::Velocity(velocity_model()),
-            Control::Velocity {
+            Control::Velocity(VelocityControl {
                 v: 1.0,
                 omega: 0.3,
                 dt: 0.4,
-            },
+            }),
         ),
         (
             AnyMotionModel::Ackermann(ackermann_model()),
-            Control::Ackermann {
+            Control::Ackermann(AckermannControl {
                 speed: 3.0,
                 steering: 0.1,
                 dt: 0.025,
-            },
+            }),
+        ),
+        (
+            AnyMotionModel::RotTransRot(rot_trans_rot_model()),
+            Control::Increment(IncrementControl {
+                delta: Se2::new(0.4, -0.1, 0.3),
+            }),
         ),
     ]
 }
@@ -442,7 +556,7 @@ fn any_models() -> [(AnyMotionModel, Control); 3] {
 #[test]
 fn any_motion_model_dispatches_to_the_concrete_model() {
     let pose = Se2::new(1.0, 2.0, 3.0);
-    let [odo, vel, ack] = any_models();
+    let [odo, vel, ack, _] = any_models();
     let odo_u = OdometryControl {
         delta: Se2::new(0.5, 0.1, 0.2),
         covariance: Matrix3::identity() * 0.01,
@@ -485,9 +599,6 @@ fn any_motion_model_dispatches_to_the_concrete_model() {
     for (model, u) in any_models() {
         assert_pose_jacobian(&model, &pose, &u);
     }
-    assert_eq!(Control::from(vel_u), vel.1);
-    assert_eq!(Control::from(ack_u), ack.1);
-    assert_eq!(Control::from(odo_u), odo.1);
 }
 
 #[test]
@@ -503,7 +614,7 @@ fn any_motion_model_accepts_only_its_kind() {
 #[test]
 #[cfg_attr(debug_assertions, should_panic(expected = "does not match"))]
 fn a_mismatched_control_leaves_the_pose_unchanged_in_release() {
-    let [(odometry, _), (_, velocity_control), _] = any_models();
+    let [(odometry, _), (_, velocity_control), _, _] = any_models();
     let pose = Se2::new(1.0, 2.0, 0.3);
     assert_eq!(odometry.predict(&pose, &velocity_control), pose);
     assert_eq!(

@@ -31,7 +31,7 @@ fn position_rmse(stream: &Stream, estimator: &Isam2Estimator) -> f64 {
 
 /// Dead-reckoning RMS position error, for comparison.
 fn odometry_rmse(stream: &Stream) -> f64 {
-    let model = stream.motion.model().expect("model");
+    let model = stream.motion;
     let truth = &stream.truth.as_ref().expect("truth").poses;
     let mut pose = stream.initial_pose;
     let mut sum = 0.0;

@@ -1,9 +1,12 @@
 //! A tiny seeded world for the filter's tests: a robot driving a circle
 //! with noisy odometry among point landmarks seen by a range-bearing sensor.
 
-use diptych_core::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream, StreamMotion};
+use diptych_core::{GroundTruth, Observation, Sensor, SensorKind, Step, Stream};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{Control, Gaussian, MeasurementModel, RangeBearing2};
+use diptych_models::{
+    AnyMotionModel, Control, Gaussian, MeasurementModel, OdometryControl, OdometryModel,
+    RangeBearing2,
+};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -125,10 +128,10 @@ impl World {
                 looked: true,
                 scan: None,
                 time: (k + 1) as f64,
-                controls: vec![Control::Odometry {
+                controls: vec![Control::Odometry(OdometryControl {
                     delta: measured,
                     covariance: self.odometry_covariance(),
-                }],
+                })],
                 observations,
             });
         }
@@ -137,8 +140,8 @@ impl World {
             initial_pose: start,
             initial_covariance: Matrix3::identity() * 1e-10,
             initial_time: 0.0,
-            motion: StreamMotion::Odometry,
-            sensor,
+            motion: AnyMotionModel::Odometry(OdometryModel),
+            sensor: Some(sensor),
             steps,
             truth: Some(GroundTruth {
                 poses,

@@ -225,8 +225,9 @@ impl Isam2Estimator {
             .into());
         }
         association.validate()?;
-        let motion = stream.motion.model()?;
-        let sensing = stream.sensor.model()?;
+        let motion = stream.motion;
+        let sensor = stream.landmark_sensor()?;
+        let sensing = sensor.model()?;
         stream.validate_inputs()?;
         let start = Value::Pose2(stream.initial_pose);
         let initialisation = |e: Isam2Error| SetupError::Initialisation(e.to_string());
@@ -246,8 +247,8 @@ impl Isam2Estimator {
         Ok(Setup {
             motion,
             sensing,
-            sensor_kind: stream.sensor.kind,
-            max_range: stream.sensor.max_range,
+            sensor_kind: sensor.kind,
+            max_range: sensor.max_range,
         })
     }
 
