@@ -1,0 +1,244 @@
+mod common;
+
+use common::{Room, laser};
+use diptych_geometry::Se2;
+use diptych_laser::grid::probability;
+use diptych_laser::raycast::traverse;
+use diptych_laser::tile::Tile;
+use diptych_laser::{InverseSensorModel, LaserError, NoReturn, OccupancyGrid};
+use nalgebra::Vector2;
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::collections::HashSet;
+
+fn map_office(res: f64, sigma: f64, seed: u64) -> (Room, OccupancyGrid) {
+    let room = Room::office();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut grid = OccupancyGrid::new(res).unwrap();
+    let model = InverseSensorModel::default();
+    for k in 0..12 {
+        let t = k as f64 / 12.0 * std::f64::consts::TAU;
+        let pose = Se2::new(-1.0 + 2.5 * t.cos(), 0.5 + 2.0 * t.sin(), t + 1.0);
+        for _ in 0..3 {
+            let scan = room.scan(&pose, &laser(), sigma, &mut rng);
+            model.integrate(&mut grid, &scan, &pose).unwrap();
+        }
+    }
+    (room, grid)
+}
+
+#[test]
+fn mapping_from_true_poses_puts_the_walls_within_one_cell() {
+    let res = 0.05;
+    let (room, grid) = map_office(res, 0.01, 1);
+    let b = grid.known_box().unwrap();
+    let mut occupied = 0;
+    for j in b.j0..b.j0 + b.height as i32 {
+        for i in b.i0..b.i0 + b.width as i32 {
+            if probability(grid.log_odds((i, j))) > 0.65 {
+                occupied += 1;
+                let d = room.distance(&grid.cell_centre((i, j)));
+                assert!(
+                    d <= res,
+                    "occupied cell ({i}, {j}) is {d} m from every wall"
+                );
+            }
+        }
+    }
+    assert!(occupied > 400, "only {occupied} occupied cells");
+    // Every wall point seen from a mapping pose has an occupied cell within
+    // one cell of it.
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let pose = Se2::new(0.0, 0.0, 0.3);
+    let truth = room.scan(&pose, &laser(), 0.0, &mut rng);
+    for p in truth.points_in_body() {
+        let w = diptych_geometry::LieGroup::compose(&pose, &Se2::new(p.x, p.y, 0.0)).translation;
+        let c = grid.cell_of(&w);
+        let near = (-1..=1)
+            .any(|di| (-1..=1).any(|dj| probability(grid.log_odds((c.0 + di, c.1 + dj))) > 0.65));
+        assert!(
+            near,
+            "wall point {w:?} has no occupied cell within one cell"
+        );
+    }
+    // The free interior is free.
+    assert!(probability(grid.log_odds(grid.cell_of(&Vector2::new(0.0, 0.0)))) < 0.2);
+}
+
+#[test]
+fn clones_updated_with_one_scan_share_every_untouched_tile() {
+    let res = 0.05;
+    let room = Room::corridor(60.0);
+    let model = InverseSensorModel::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut geometry = laser();
+    geometry.range_max = 8.0;
+    let mut base = OccupancyGrid::new(res).unwrap();
+    for k in 0..60 {
+        let pose = Se2::new(0.5 + k as f64, 0.0, 0.0);
+        let scan = room.scan(&pose, &geometry, 0.01, &mut rng);
+        model.integrate(&mut base, &scan, &pose).unwrap();
+    }
+    let pose = Se2::new(30.0, 0.0, 0.1);
+    let scan = room.scan(&pose, &geometry, 0.01, &mut rng);
+    let mut alone = OccupancyGrid::new(res).unwrap();
+    model.integrate(&mut alone, &scan, &pose).unwrap();
+    let touched = alone.tile_count();
+    assert!(
+        touched * 3 < base.tile_count(),
+        "{touched} of {}",
+        base.tile_count()
+    );
+
+    let n = 30;
+    let mut clones = vec![base.clone(); n];
+    // Clones not yet updated share all tiles with the base.
+    let unchanged = OccupancyGrid::shared_memory_bytes(clones.iter().chain([&base]));
+    let entry = diptych_laser::grid::TREE_ENTRY_BYTES;
+    assert_eq!(
+        unchanged,
+        base.memory_bytes() + n * base.tile_count() * entry
+    );
+    for g in &mut clones {
+        model.integrate(g, &scan, &pose).unwrap();
+        assert_eq!(g.tile_count(), base.tile_count());
+    }
+    let tile = std::mem::size_of::<Tile>();
+    let shared = OccupancyGrid::shared_memory_bytes(clones.iter().chain([&base]));
+    assert_eq!(
+        shared,
+        base.memory_bytes() + n * (touched * tile + base.tile_count() * entry)
+    );
+    assert!(
+        shared < n * base.memory_bytes() / 2,
+        "{shared} vs {}",
+        n * base.memory_bytes()
+    );
+    // The base is untouched by its clones' updates.
+    let mut again = base.clone();
+    model.integrate(&mut again, &scan, &pose).unwrap();
+    let c = again.cell_of(&Vector2::new(30.0, 0.0));
+    assert_ne!(again.log_odds(c), base.log_odds(c));
+    assert_eq!(clones[0].log_odds(c), again.log_odds(c));
+}
+
+#[test]
+fn clamping_no_return_clearing_and_usable_range() {
+    let mut geometry = laser();
+    geometry.mount = Se2::new(0.0, 0.0, 0.0);
+    let one_beam = |range: f64| diptych_core::LaserScan {
+        time: 0.0,
+        geometry: diptych_core::LaserGeometry {
+            angle_min: 0.0,
+            angle_increment: 1.0,
+            ..geometry
+        },
+        ranges: vec![range],
+    };
+    let pose = Se2::new(0.01, 0.01, 0.0);
+    let model = InverseSensorModel::default();
+    let mut grid = OccupancyGrid::new(0.1).unwrap();
+    for _ in 0..20 {
+        model.integrate(&mut grid, &one_beam(1.0), &pose).unwrap();
+    }
+    assert_eq!(grid.log_odds((10, 0)), model.l_max);
+    assert_eq!(grid.log_odds((5, 0)), model.l_min);
+    assert_eq!(grid.log_odds((11, 0)), 0.0);
+    // No return: ignored, or cleared up to a distance.
+    let mut grid = OccupancyGrid::new(0.1).unwrap();
+    model
+        .integrate(&mut grid, &one_beam(f64::NAN), &pose)
+        .unwrap();
+    assert_eq!(grid.tile_count(), 0);
+    let clearing = InverseSensorModel {
+        no_return: NoReturn::ClearUpTo(2.0),
+        ..model
+    };
+    clearing
+        .integrate(&mut grid, &one_beam(f64::NAN), &pose)
+        .unwrap();
+    assert_eq!(grid.log_odds((20, 0)), model.l_free);
+    assert_eq!(grid.log_odds((21, 0)), 0.0);
+    // A return beyond the usable range clears up to it and marks nothing.
+    let usable = InverseSensorModel {
+        usable_range: Some(0.5),
+        ..model
+    };
+    let mut grid = OccupancyGrid::new(0.1).unwrap();
+    usable.integrate(&mut grid, &one_beam(3.0), &pose).unwrap();
+    assert_eq!(grid.log_odds((5, 0)), model.l_free);
+    assert_eq!(grid.log_odds((6, 0)), 0.0);
+    assert_eq!(grid.log_odds((30, 0)), 0.0);
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    assert!(matches!(
+        OccupancyGrid::new(0.0),
+        Err(LaserError::InvalidConfig(_))
+    ));
+    assert!(matches!(
+        OccupancyGrid::new(f64::NAN),
+        Err(LaserError::InvalidConfig(_))
+    ));
+    let mut grid = OccupancyGrid::new(0.1).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let scan = Room::office().scan(&Se2::new(0.0, 0.0, 0.0), &laser(), 0.0, &mut rng);
+    let bad = InverseSensorModel {
+        l_free: 0.5,
+        ..InverseSensorModel::default()
+    };
+    assert!(matches!(
+        bad.integrate(&mut grid, &scan, &Se2::new(0.0, 0.0, 0.0)),
+        Err(LaserError::InvalidConfig(_))
+    ));
+    let model = InverseSensorModel::default();
+    assert!(matches!(
+        model.integrate(&mut grid, &scan, &Se2::new(f64::NAN, 0.0, 0.0)),
+        Err(LaserError::NonFinitePose)
+    ));
+    let mut empty = scan.clone();
+    empty.ranges.clear();
+    assert!(matches!(
+        model.integrate(&mut grid, &empty, &Se2::new(0.0, 0.0, 0.0)),
+        Err(LaserError::InvalidScan(_))
+    ));
+    assert_eq!(grid.tile_count(), 0);
+}
+
+/// The cells whose open square the segment meets, by sampling it densely.
+fn sampled_cells(a: Vector2<f64>, b: Vector2<f64>, res: f64) -> HashSet<(i32, i32)> {
+    let n = 20_000;
+    (0..=n)
+        .map(|k| {
+            let p = a + (b - a) * (k as f64 / n as f64);
+            ((p.x / res).floor() as i32, (p.y / res).floor() as i32)
+        })
+        .collect()
+}
+
+proptest! {
+    #[test]
+    fn traversal_visits_exactly_the_cells_the_segment_crosses(
+        ax in -3.0..3.0f64, ay in -3.0..3.0f64, bx in -3.0..3.0f64, by in -3.0..3.0f64,
+    ) {
+        let res = 0.1;
+        let (a, b) = (Vector2::new(ax, ay), Vector2::new(bx, by));
+        let mut visited = Vec::new();
+        let last = traverse(&a, &b, res, |c| visited.push(c));
+        visited.push(last);
+        prop_assert_eq!(last, ((bx / res).floor() as i32, (by / res).floor() as i32));
+        // 4-connected, no repeats.
+        for w in visited.windows(2) {
+            prop_assert_eq!((w[0].0 - w[1].0).abs() + (w[0].1 - w[1].1).abs(), 1);
+        }
+        let set: HashSet<_> = visited.iter().copied().collect();
+        prop_assert_eq!(set.len(), visited.len());
+        // Every sampled cell is visited; at most a corner-graze cell extra
+        // per sample gap is visited that sampling misses.
+        let sampled = sampled_cells(a, b, res);
+        prop_assert!(sampled.is_subset(&set), "missed {:?}", sampled.difference(&set).collect::<Vec<_>>());
+        prop_assert!(set.len() <= sampled.len() + 2);
+    }
+}
