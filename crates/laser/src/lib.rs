@@ -28,4 +28,5 @@ pub use error::LaserError;
 pub use grid::{Cell, OccupancyGrid};
 pub use inverse_model::{InverseSensorModel, NoReturn};
 
+pub use output::{CellState, MapImage, read_map_server, write_map_server, write_png};
 pub use window::{CellBox, CellWindow};
