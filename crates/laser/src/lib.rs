@@ -24,9 +24,11 @@ pub mod raycast;
 pub mod tile;
 pub mod window;
 
+pub use distance::DistanceMap;
 pub use error::LaserError;
 pub use grid::{Cell, OccupancyGrid};
 pub use inverse_model::{InverseSensorModel, NoReturn};
+pub use likelihood::{EndPointModel, LikelihoodField};
 
 pub use output::{CellState, MapImage, read_map_server, write_map_server, write_png};
 pub use window::{CellBox, CellWindow};
