@@ -1,1 +1,289 @@
-//! todo
+//! Scan matching against a grid: correlative search ([`correlative`]),
+//! Gauss-Newton refinement ([`refine`]) and the covariance of the result
+//! ([`covariance`]).
+//!
+//! A match takes a scan, an initial `world_from_body` pose and a map, and
+//! returns the pose maximising the likelihood field log-likelihood of the
+//! scan's returns within the search window, with a covariance in the right
+//! tangent `[x, y, theta]` of that pose (m, rad).
+
+pub mod correlative;
+pub mod covariance;
+pub mod refine;
+
+use crate::error::LaserError;
+use crate::grid::OccupancyGrid;
+use crate::inverse_model::InverseSensorModel;
+use crate::likelihood::{LikelihoodField, strided_points_in_body};
+use crate::window::CellBox;
+use correlative::{SearchWindow, search};
+use diptych_core::LaserScan;
+use diptych_geometry::{Se2, So2};
+use nalgebra::{Matrix3, Vector2};
+use serde::{Deserialize, Serialize};
+
+pub use correlative::LookupMap;
+
+/// Search window, table and refinement settings of a match.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MatchConfig {
+    /// Translation half-width of the search window, m (per axis).
+    pub search_xy: f64,
+    /// Rotation half-width of the search window, rad.
+    pub search_theta: f64,
+    /// Angular step, rad; `None`: Olson's rule, the resolution divided by
+    /// the farthest return's range (no point moves more than a cell).
+    pub angular_step: Option<f64>,
+    /// Side of the coarse table's blocks, cells.
+    pub coarse_cells: usize,
+    /// The per-point model of the lookup table and the refinement (its
+    /// `beam_stride` subsamples the scan).
+    pub field: LikelihoodField,
+    /// Gauss-Newton iterations after the search (0: none).
+    pub refine_iterations: usize,
+    /// Standard deviations added to the covariance, `[m, m, rad]`.
+    pub covariance_floor: [f64; 3],
+    /// Cell side of the grid built from the reference scan in
+    /// [`match_scan_to_scan`], m.
+    pub scan_to_scan_resolution: f64,
+}
+
+impl Default for MatchConfig {
+    /// A +-0.3 m, +-0.3 rad window, Olson's angular step, 4-cell coarse
+    /// blocks, the default likelihood field, 10 refinement iterations, a
+    /// floor of 1 mm and 0.1 mrad (numerical safety only: the information
+    /// alone is consistent when `sigma_hit` matches the range noise), 5 cm
+    /// scan-to-scan cells.
+    fn default() -> Self {
+        Self {
+            search_xy: 0.3,
+            search_theta: 0.3,
+            angular_step: None,
+            coarse_cells: 4,
+            field: LikelihoodField::default(),
+            refine_iterations: 10,
+            covariance_floor: [1e-3, 1e-3, 1e-4],
+            scan_to_scan_resolution: 0.05,
+        }
+    }
+}
+
+impl MatchConfig {
+    /// Errors: a window not positive and finite, a non-positive angular
+    /// step, zero coarse cells, a negative floor, an invalid field.
+    pub fn validate(&self) -> Result<(), LaserError> {
+        let ok = |b: bool, m| {
+            if b {
+                Ok(())
+            } else {
+                Err(LaserError::InvalidConfig(m))
+            }
+        };
+        let positive = |v: f64| v > 0.0 && v.is_finite();
+        ok(positive(self.search_xy), "search_xy must be positive")?;
+        ok(positive(self.search_theta), "search_theta must be positive")?;
+        if let Some(s) = self.angular_step {
+            ok(positive(s), "angular_step must be positive")?;
+        }
+        ok(self.coarse_cells >= 1, "coarse_cells must be at least 1")?;
+        ok(
+            self.covariance_floor
+                .iter()
+                .all(|f| *f >= 0.0 && f.is_finite()),
+            "covariance_floor must be non-negative",
+        )?;
+        ok(
+            positive(self.scan_to_scan_resolution),
+            "scan_to_scan_resolution must be positive",
+        )?;
+        self.field.validate()
+    }
+}
+
+/// The outcome of a match.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MatchResult {
+    /// The matched pose (`world_from_body`), refined.
+    pub pose: Se2,
+    /// Covariance of `pose` in its right tangent `[x, y, theta]` (m, rad):
+    /// see [`covariance`].
+    pub covariance: Matrix3<f64>,
+    /// Log-likelihood of the scan at `pose` (interpolated distances).
+    pub score: f64,
+    /// The best pose of the correlative search, before refinement.
+    pub correlative_pose: Se2,
+    /// Its log-likelihood on the lookup table (cell resolution).
+    pub correlative_score: f64,
+    /// Returns used.
+    pub points: usize,
+    /// Fine candidates scored plus coarse blocks scored.
+    pub candidates: usize,
+}
+
+fn points_of(scan: &LaserScan, config: &MatchConfig) -> Result<Vec<Vector2<f64>>, LaserError> {
+    config.validate()?;
+    if let Some(p) = scan.problem() {
+        return Err(LaserError::InvalidScan(p));
+    }
+    let points = strided_points_in_body(scan, config.field.beam_stride);
+    if points.is_empty() {
+        return Err(LaserError::InvalidScan("the scan has no return to match"));
+    }
+    Ok(points)
+}
+
+fn check_pose(pose: &Se2) -> Result<(), LaserError> {
+    if pose.translation.iter().all(|v| v.is_finite()) && pose.theta().is_finite() {
+        Ok(())
+    } else {
+        Err(LaserError::NonFinitePose)
+    }
+}
+
+fn window_of(points: &[Vector2<f64>], resolution: f64, config: &MatchConfig) -> SearchWindow {
+    let reach = points.iter().map(|p| p.norm()).fold(resolution, f64::max);
+    let step = config
+        .angular_step
+        .unwrap_or(resolution / reach)
+        .min(config.search_theta);
+    SearchWindow {
+        cells: (config.search_xy / resolution).ceil() as i32,
+        angles: (config.search_theta / step).ceil() as i32,
+        angular_step: step,
+    }
+}
+
+/// Matches `scan` against `map` around `initial`.
+///
+/// Errors: an invalid configuration or scan, a scan without returns, a
+/// non-finite pose.
+pub fn match_scan_to_lookup(
+    map: &LookupMap,
+    scan: &LaserScan,
+    initial: &Se2,
+    config: &MatchConfig,
+) -> Result<MatchResult, LaserError> {
+    let points = points_of(scan, config)?;
+    check_pose(initial)?;
+    Ok(match_points(
+        map,
+        &points,
+        scan.geometry.range_max,
+        initial,
+        config,
+    ))
+}
+
+fn match_points(
+    map: &LookupMap,
+    points: &[Vector2<f64>],
+    range_max: f64,
+    initial: &Se2,
+    config: &MatchConfig,
+) -> MatchResult {
+    let window = window_of(points, map.resolution(), config);
+    let best = search(map, points, initial, &window);
+    let refined = refine::refine(
+        &map.distance,
+        &config.field,
+        range_max,
+        points,
+        &best.pose,
+        config.refine_iterations,
+    );
+    MatchResult {
+        pose: refined.pose,
+        covariance: covariance::covariance_from_information(
+            &refined.information,
+            config.search_xy,
+            config.search_theta,
+            &config.covariance_floor,
+        ),
+        score: refined.log_likelihood,
+        correlative_pose: best.pose,
+        correlative_score: best.score,
+        points: points.len(),
+        candidates: best.evaluated,
+    }
+}
+
+/// The cells a search of `points` around `initial` can reach (every angle
+/// of the window, every translation), grown by the distance cap so their
+/// distances are exact.
+fn search_bounds(
+    points: &[Vector2<f64>],
+    resolution: f64,
+    initial: &Se2,
+    config: &MatchConfig,
+) -> CellBox {
+    let window = window_of(points, resolution, config);
+    let cell = |q: Vector2<f64>| {
+        (
+            (q.x / resolution).floor() as i32,
+            (q.y / resolution).floor() as i32,
+        )
+    };
+    let first = cell(initial.translation);
+    let (mut lo, mut hi) = (first, first);
+    for m in -window.angles..=window.angles {
+        let rot = So2::from_angle(initial.theta() + m as f64 * window.angular_step);
+        for p in points {
+            let c = cell(rot.rotate(p) + initial.translation);
+            lo = (lo.0.min(c.0), lo.1.min(c.1));
+            hi = (hi.0.max(c.0), hi.1.max(c.1));
+        }
+    }
+    let margin = window.cells as usize
+        + config.coarse_cells
+        + (config.field.max_distance / resolution).ceil() as usize
+        + 1;
+    CellBox::spanning(lo, hi).grown(margin)
+}
+
+/// Matches `scan` against `grid` around `initial`: prepares the window of
+/// the grid the search can reach ([`LookupMap::build`]) and matches on it.
+///
+/// Errors: as [`match_scan_to_lookup`].
+pub fn match_scan_to_map(
+    grid: &OccupancyGrid,
+    scan: &LaserScan,
+    initial: &Se2,
+    config: &MatchConfig,
+) -> Result<MatchResult, LaserError> {
+    let points = points_of(scan, config)?;
+    check_pose(initial)?;
+    let bounds = search_bounds(&points, grid.resolution(), initial, config);
+    let map = LookupMap::build(
+        grid,
+        bounds,
+        &config.field,
+        scan.geometry.range_max,
+        config.coarse_cells,
+    );
+    Ok(match_points(
+        &map,
+        &points,
+        scan.geometry.range_max,
+        initial,
+        config,
+    ))
+}
+
+/// Matches `scan` against `reference`: the pose of `scan`'s body in
+/// `reference`'s body frame, searched around `initial` (same frame). The
+/// reference is mapped into a grid of `config.scan_to_scan_resolution`
+/// with the default inverse sensor model at the identity pose.
+///
+/// Errors: as [`match_scan_to_lookup`], also for the reference scan.
+pub fn match_scan_to_scan(
+    reference: &LaserScan,
+    scan: &LaserScan,
+    initial: &Se2,
+    config: &MatchConfig,
+) -> Result<MatchResult, LaserError> {
+    config.validate()?;
+    let mut grid = OccupancyGrid::new(config.scan_to_scan_resolution)?;
+    let identity = Se2::new(0.0, 0.0, 0.0);
+    InverseSensorModel::default().integrate(&mut grid, reference, &identity)?;
+    match_scan_to_map(&grid, scan, initial, config)
+}

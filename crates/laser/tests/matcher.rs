@@ -1,0 +1,223 @@
+mod common;
+
+use common::{Room, laser};
+use diptych_geometry::numerical::jacobian_group_to_vector;
+use diptych_geometry::{LieGroup, Se2};
+use diptych_laser::likelihood::strided_points_in_body;
+use diptych_laser::matcher::correlative::{SearchWindow, search, search_exhaustive};
+use diptych_laser::matcher::refine::point_residual;
+use diptych_laser::{
+    InverseSensorModel, LaserError, LookupMap, MatchConfig, OccupancyGrid, match_scan_to_map,
+    match_scan_to_scan,
+};
+use nalgebra::{SVector, Vector2, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The office mapped at `res` from a ring of known poses.
+fn office_map(res: f64, seed: u64) -> (Room, OccupancyGrid) {
+    let room = Room::office();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut grid = OccupancyGrid::new(res).unwrap();
+    for k in 0..16 {
+        let t = k as f64 / 16.0 * std::f64::consts::TAU;
+        let pose = Se2::new(-1.0 + 2.5 * t.cos(), 0.3 + 2.2 * t.sin(), 2.0 * t);
+        for _ in 0..2 {
+            let scan = room.scan(&pose, &laser(), 0.005, &mut rng);
+            InverseSensorModel::default()
+                .integrate(&mut grid, &scan, &pose)
+                .unwrap();
+        }
+    }
+    (room, grid)
+}
+
+/// A pose in the free middle of the office.
+fn random_pose(rng: &mut ChaCha8Rng) -> Se2 {
+    Se2::new(
+        rng.random_range(-3.0..0.0),
+        rng.random_range(-1.0..2.5),
+        rng.random_range(-3.1..3.1),
+    )
+}
+
+#[test]
+fn branch_and_bound_equals_the_exhaustive_search() {
+    let (room, grid) = office_map(0.05, 1);
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let config = MatchConfig::default();
+    let known = grid.known_box().unwrap().grown(12);
+    for k in [1usize, 3, 4, 7] {
+        let map = LookupMap::build(&grid, known, &config.field, 12.0, k);
+        for _ in 0..5 {
+            let truth = random_pose(&mut rng);
+            let scan = room.scan(&truth, &laser(), 0.02, &mut rng);
+            let points = strided_points_in_body(&scan, 3);
+            let initial = truth.compose(&Se2::new(
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-0.1..0.1),
+            ));
+            let window = SearchWindow {
+                cells: 5,
+                angles: 8,
+                angular_step: 0.015,
+            };
+            let exhaustive = search_exhaustive(&map, &points, &initial, &window);
+            let fast = search(&map, &points, &initial, &window);
+            assert_eq!(fast.score, exhaustive.score, "k = {k}");
+            assert_eq!(fast.pose, exhaustive.pose, "k = {k}");
+            assert_eq!(exhaustive.evaluated, 11 * 11 * 17);
+            if k > 1 {
+                assert!(
+                    fast.evaluated < exhaustive.evaluated / 2,
+                    "{} of {}",
+                    fast.evaluated,
+                    exhaustive.evaluated
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn residual_jacobian_matches_numerical_differentiation() {
+    let (_, grid) = office_map(0.05, 3);
+    let config = MatchConfig::default();
+    let map = LookupMap::build(&grid, grid.known_box().unwrap(), &config.field, 12.0, 4);
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut informative = 0;
+    for _ in 0..200 {
+        let pose = random_pose(&mut rng);
+        let p = Vector2::new(rng.random_range(-4.0..4.0), rng.random_range(-4.0..4.0));
+        let (_, analytic) = point_residual(&map.distance, 0.05, &pose, &p);
+        let numeric = jacobian_group_to_vector::<Se2, 3, 1>(
+            |x| SVector::<f64, 1>::new(point_residual(&map.distance, 0.05, x, &p).0),
+            &pose,
+            1e-7,
+        );
+        let err = (analytic - numeric).norm();
+        assert!(
+            err <= 1e-4 * (1.0 + analytic.norm()),
+            "{analytic} vs {numeric}"
+        );
+        if analytic.norm() > 1.0 {
+            informative += 1;
+        }
+    }
+    assert!(informative > 50, "only {informative} points near walls");
+}
+
+#[test]
+fn scan_to_map_recovers_known_offsets() {
+    let (room, grid) = office_map(0.05, 5);
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let config = MatchConfig::default();
+    let (mut worst_t, mut worst_r) = (0.0f64, 0.0f64);
+    for _ in 0..40 {
+        let truth = random_pose(&mut rng);
+        let scan = room.scan(&truth, &laser(), 0.02, &mut rng);
+        let offset = Se2::new(
+            rng.random_range(-0.25..0.25),
+            rng.random_range(-0.25..0.25),
+            rng.random_range(-0.2..0.2),
+        );
+        let initial = truth.compose(&offset);
+        let result = match_scan_to_map(&grid, &scan, &initial, &config).unwrap();
+        let e = truth.local(&result.pose);
+        worst_t = worst_t.max(e.fixed_rows::<2>(0).norm());
+        worst_r = worst_r.max(e.z.abs());
+    }
+    println!("worst translation {worst_t} m, rotation {worst_r} rad");
+    assert!(worst_t < 0.02, "translation error {worst_t} m");
+    assert!(worst_r < 0.005, "rotation error {worst_r} rad");
+}
+
+#[test]
+fn covariance_is_consistent_over_seeded_trials() {
+    let trials = 100;
+    let mut nees_sum = 0.0;
+    // The field's sigma_hit (0.05 m) equals the simulated range noise.
+    let config = MatchConfig::default();
+    let sigma = config.field.sigma_hit;
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for t in 0..trials {
+        let (room, grid) = office_map(0.05, 100 + t);
+        let truth = random_pose(&mut rng);
+        let scan = room.scan(&truth, &laser(), sigma, &mut rng);
+        let initial = truth.compose(&Se2::new(0.1, -0.1, 0.05));
+        let result = match_scan_to_map(&grid, &scan, &initial, &config).unwrap();
+        let e: Vector3<f64> = truth.local(&result.pose);
+        let cov = result.covariance;
+        assert!(cov.cholesky().is_some());
+        assert_eq!(cov, cov.transpose());
+        let nees = e.dot(&(cov.try_inverse().unwrap() * e));
+        nees_sum += nees;
+    }
+    let dof = 3.0 * trials as f64;
+    let lo = diptych_models::chi2_quantile(0.005, dof).unwrap() / trials as f64;
+    let hi = diptych_models::chi2_quantile(0.995, dof).unwrap() / trials as f64;
+    let mean = nees_sum / trials as f64;
+    println!("mean NEES {mean} band [{lo}, {hi}]");
+    assert!(
+        mean > lo && mean < hi,
+        "mean NEES {mean} outside [{lo}, {hi}]"
+    );
+}
+
+#[test]
+fn scan_to_scan_recovers_the_relative_pose() {
+    let room = Room::office();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let config = MatchConfig::default();
+    for _ in 0..10 {
+        let a = random_pose(&mut rng);
+        let relative = Se2::new(
+            rng.random_range(-0.3..0.3),
+            rng.random_range(-0.2..0.2),
+            rng.random_range(-0.15..0.15),
+        );
+        let b = a.compose(&relative);
+        let reference = room.scan(&a, &laser(), 0.01, &mut rng);
+        let scan = room.scan(&b, &laser(), 0.01, &mut rng);
+        let guess = relative.compose(&Se2::new(0.1, -0.1, 0.05));
+        let result = match_scan_to_scan(&reference, &scan, &guess, &config).unwrap();
+        let e = relative.local(&result.pose);
+        assert!(
+            e.fixed_rows::<2>(0).norm() < 0.03 && e.z.abs() < 0.01,
+            "error {e:?}"
+        );
+    }
+}
+
+#[test]
+fn bad_match_input_is_a_typed_error() {
+    let (room, grid) = office_map(0.1, 10);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let pose = Se2::new(0.0, 0.0, 0.0);
+    let scan = room.scan(&pose, &laser(), 0.0, &mut rng);
+    let config = MatchConfig::default();
+    let bad = MatchConfig {
+        search_xy: 0.0,
+        ..config
+    };
+    assert!(matches!(
+        match_scan_to_map(&grid, &scan, &pose, &bad),
+        Err(LaserError::InvalidConfig(_))
+    ));
+    assert!(matches!(
+        match_scan_to_map(&grid, &scan, &Se2::new(0.0, f64::INFINITY, 0.0), &config),
+        Err(LaserError::NonFinitePose)
+    ));
+    let mut silent = scan.clone();
+    silent.ranges.iter_mut().for_each(|r| *r = f64::NAN);
+    assert!(matches!(
+        match_scan_to_map(&grid, &silent, &pose, &config),
+        Err(LaserError::InvalidScan(_))
+    ));
+    // An empty map: the answer is the initial pose's neighbourhood, with a
+    // covariance no smaller than the search window's prior.
+    let empty = OccupancyGrid::new(0.1).unwrap();
+    let r = match_scan_to_map(&empty, &scan, &pose, &config).unwrap();
+    assert!(r.covariance[(0, 0)] > 0.25 * config.search_xy.powi(2));
+}
