@@ -65,42 +65,62 @@ pub fn squared_distance_1d(f: &[f64], out: &mut [f64], v: &mut Vec<usize>, z: &m
     }
 }
 
+/// Squared distances, in cells, from each cell of `window` to the nearest
+/// cell whose log-odds exceed `occupied_above` (a huge value if none).
+pub(crate) fn squared_cells(window: &CellWindow<f32>, occupied_above: f32) -> Vec<f64> {
+    let (w, h) = (window.bounds.width, window.bounds.height);
+    let mut sq: Vec<f64> = window
+        .data
+        .iter()
+        .map(|&l| if l > occupied_above { 0.0 } else { FAR })
+        .collect();
+    let (mut v, mut z) = (Vec::new(), Vec::new());
+    let mut column = vec![0.0; h];
+    let mut out = vec![0.0; w.max(h)];
+    for i in 0..w {
+        let mut any = false;
+        for (j, c) in column.iter_mut().enumerate() {
+            *c = sq[j * w + i];
+            any |= *c == 0.0;
+        }
+        // A column without an obstacle stays at FAR: skip its pass.
+        if !any {
+            continue;
+        }
+        squared_distance_1d(&column, &mut out[..h], &mut v, &mut z);
+        for (j, &o) in out[..h].iter().enumerate() {
+            sq[j * w + i] = o;
+        }
+    }
+    for j in 0..h {
+        let row = &mut sq[j * w..(j + 1) * w];
+        squared_distance_1d(row, &mut out[..w], &mut v, &mut z);
+        row.copy_from_slice(&out[..w]);
+    }
+    sq
+}
+
 impl DistanceMap {
     /// The distance transform of the cells of `window` whose log-odds
     /// exceed `occupied_above`.
     pub fn from_window(window: &CellWindow<f32>, occupied_above: f32, max_distance: f64) -> Self {
-        let b = window.bounds;
-        let (w, h) = (b.width, b.height);
-        let mut sq: Vec<f64> = window
-            .data
-            .iter()
-            .map(|&l| if l > occupied_above { 0.0 } else { FAR })
-            .collect();
-        let (mut v, mut z) = (Vec::new(), Vec::new());
-        let mut column = vec![0.0; h];
-        let mut out = vec![0.0; w.max(h)];
-        for i in 0..w {
-            for (j, c) in column.iter_mut().enumerate() {
-                *c = sq[j * w + i];
-            }
-            squared_distance_1d(&column, &mut out[..h], &mut v, &mut z);
-            for (j, &o) in out[..h].iter().enumerate() {
-                sq[j * w + i] = o;
-            }
-        }
-        for j in 0..h {
-            let row = &mut sq[j * w..(j + 1) * w];
-            squared_distance_1d(row, &mut out[..w], &mut v, &mut z);
-            row.copy_from_slice(&out[..w]);
-        }
+        Self::from_squared(window, &squared_cells(window, occupied_above), max_distance)
+    }
+
+    /// The map of squared distances in cells (from [`squared_cells`]).
+    pub(crate) fn from_squared(
+        window: &CellWindow<f32>,
+        squared: &[f64],
+        max_distance: f64,
+    ) -> Self {
         let res = window.resolution;
-        let data = sq
+        let data = squared
             .iter()
             .map(|&d2| (d2.sqrt() * res).min(max_distance) as f32)
             .collect();
         Self {
             distances: CellWindow {
-                bounds: b,
+                bounds: window.bounds,
                 resolution: res,
                 data,
             },

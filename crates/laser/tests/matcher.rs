@@ -47,16 +47,27 @@ fn branch_and_bound_equals_the_exhaustive_search() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let config = MatchConfig::default();
     let known = grid.known_box().unwrap().grown(12);
-    for k in [1usize, 3, 4, 7] {
-        let map = LookupMap::build(&grid, known, &config.field, 12.0, k);
+    // Half the room: many points fall past the table's edges.
+    let part = diptych_laser::CellBox {
+        width: known.width / 2,
+        ..known
+    };
+    for (k, bounds) in [
+        (0usize, known),
+        (1, known),
+        (2, part),
+        (5, known),
+        (5, part),
+    ] {
+        let map = LookupMap::build(&grid, bounds, &config.field, 12.0, k);
         for _ in 0..5 {
             let truth = random_pose(&mut rng);
             let scan = room.scan(&truth, &laser(), 0.02, &mut rng);
             let points = strided_points_in_body(&scan, 3);
             let initial = truth.compose(&Se2::new(
-                rng.random_range(-0.2..0.2),
-                rng.random_range(-0.2..0.2),
-                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.15..0.15),
+                rng.random_range(-0.15..0.15),
+                rng.random_range(-0.08..0.08),
             ));
             let window = SearchWindow {
                 cells: 5,
@@ -68,9 +79,9 @@ fn branch_and_bound_equals_the_exhaustive_search() {
             assert_eq!(fast.score, exhaustive.score, "k = {k}");
             assert_eq!(fast.pose, exhaustive.pose, "k = {k}");
             assert_eq!(exhaustive.evaluated, 11 * 11 * 17);
-            if k > 1 {
+            if k == 5 && bounds == known {
                 assert!(
-                    fast.evaluated < exhaustive.evaluated / 2,
+                    fast.evaluated < exhaustive.evaluated / 4,
                     "{} of {}",
                     fast.evaluated,
                     exhaustive.evaluated

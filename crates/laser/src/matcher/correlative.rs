@@ -1,10 +1,11 @@
 //! Correlative scan matching (Olson 2009, "Real-time correlative scan
 //! matching"): exhaustive search over a window of poses, scored on a lookup
-//! table of per-point log-likelihoods, accelerated by a coarse table whose
-//! value at each cell is the maximum of the fine table over the `k x k`
-//! block of cells starting there, so a block's coarse score bounds every
-//! fine score inside it and branch and bound returns exactly the
-//! exhaustive fine optimum.
+//! table of per-point log-likelihoods, accelerated by a hierarchy of coarse
+//! tables. The level-`h` table holds at each cell the maximum of the fine
+//! table over the `2^h x 2^h` block of cells starting there, so a block of
+//! translations scored on it bounds every fine score inside, and best-first
+//! branch and bound over the blocks returns exactly the exhaustive fine
+//! optimum.
 //!
 //! Candidate poses are `(x0 + nx * res, y0 + ny * res, theta0 + m * dtheta)`
 //! for integers `|nx|, |ny| <= N`, `|m| <= M` around the initial pose
@@ -12,70 +13,98 @@
 //! cell under `(x0, y0, theta0 + m * dtheta)` shifted by `(nx, ny)`, so the
 //! translation search is integer index arithmetic.
 
-use crate::distance::DistanceMap;
+use crate::distance::{DistanceMap, squared_cells};
 use crate::grid::OccupancyGrid;
 use crate::likelihood::LikelihoodField;
 use crate::window::CellBox;
 use diptych_geometry::{Se2, So2};
 use nalgebra::Vector2;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
 
 /// A grid prepared for matching: its distance map, the fine table of
 /// per-point log-likelihoods (the likelihood field at cell resolution) and
-/// the coarse upper-bound table. Build once per map and reuse it for every
+/// the coarse upper-bound tables. Build once per map and reuse it for every
 /// scan matched against that map.
 #[derive(Clone, Debug)]
 pub struct LookupMap {
     /// Distances to the nearest obstacle, for refinement.
     pub distance: DistanceMap,
-    fine: Vec<f32>,
-    coarse: Vec<f32>,
-    coarse_cells: usize,
+    /// `levels[h]`: the block maximum over `2^h` cells; `levels[0]` fine.
+    levels: Vec<Vec<f32>>,
+    /// Fine value of a cell past the table (the distance cap's).
     outside: f32,
+    /// Coarse value past the table: the largest fine value (a block
+    /// starting outside may reach inside).
     coarse_outside: f32,
 }
 
 impl LookupMap {
     /// Prepares the cells of `bounds` of `grid` (obstacles and values by
-    /// `field`, uniform term `z_rand / range_max`), with `coarse_cells`
-    /// wide blocks (at least 1). Distances inside `bounds` are exact when
-    /// `bounds` includes `field.max_distance` of margin around the cells
-    /// scored; points outside score as at `max_distance`.
+    /// `field`, uniform term `z_rand / range_max`) with `coarse_levels`
+    /// coarse tables (blocks of 2, 4, ... `2^coarse_levels` cells).
+    /// Distances inside `bounds` are exact for cells at least
+    /// `field.max_distance` inside it; points outside score as at the cap.
     pub fn build(
         grid: &OccupancyGrid,
         bounds: CellBox,
         field: &LikelihoodField,
         range_max: f64,
-        coarse_cells: usize,
+        coarse_levels: usize,
     ) -> Self {
-        let distance = field.distance_map(grid, bounds);
+        let window = grid.snapshot(bounds);
+        let squared = squared_cells(&window, field.occupied_above);
+        let distance = DistanceMap::from_squared(&window, &squared, field.max_distance);
         let res = grid.resolution();
         let cap_cells = (field.max_distance / res).ceil() as usize;
-        let lut: Vec<f32> = (0..=cap_cells * cap_cells + 1)
+        let last = cap_cells * cap_cells + 1;
+        let lut: Vec<f32> = (0..=last)
             .map(|d2| {
-                field.point_log_likelihood(
-                    ((d2 as f64).sqrt() * res).min(field.max_distance),
-                    range_max,
-                ) as f32
+                let d = ((d2 as f64).sqrt() * res).min(field.max_distance);
+                field.point_log_likelihood(d, range_max) as f32
             })
             .collect();
-        let fine: Vec<f32> = distance
-            .distances
-            .data
+        let fine: Vec<f32> = squared
             .iter()
-            .map(|&d| {
-                let cells = f64::from(d) / res;
-                lut[((cells * cells).round() as usize).min(lut.len() - 1)]
-            })
+            .map(|&d2| lut[(d2.min(last as f64)) as usize])
             .collect();
         let outside = field.point_log_likelihood(field.max_distance, range_max) as f32;
-        let k = coarse_cells.max(1);
-        let coarse = block_max(&fine, bounds.width, bounds.height, k, outside);
         let coarse_outside = fine.iter().copied().fold(outside, f32::max);
+        let (w, h) = (bounds.width, bounds.height);
+        let mut levels = vec![fine];
+        for level in 1..=coarse_levels {
+            let half = 1usize << (level - 1);
+            let prev = &levels[level - 1];
+            // A block starting past the right or top edge covers only
+            // cells past the table.
+            let pad = outside;
+            let mut rows = vec![0.0f32; prev.len()];
+            for j in 0..h {
+                for i in 0..w {
+                    let right = if i + half < w {
+                        prev[j * w + i + half]
+                    } else {
+                        pad
+                    };
+                    rows[j * w + i] = prev[j * w + i].max(right);
+                }
+            }
+            let mut next = vec![0.0f32; prev.len()];
+            for j in 0..h {
+                for i in 0..w {
+                    let up = if j + half < h {
+                        rows[(j + half) * w + i]
+                    } else {
+                        pad
+                    };
+                    next[j * w + i] = rows[j * w + i].max(up);
+                }
+            }
+            levels.push(next);
+        }
         Self {
             distance,
-            fine,
-            coarse,
-            coarse_cells: k,
+            levels,
             outside,
             coarse_outside,
         }
@@ -91,44 +120,10 @@ impl LookupMap {
         self.distance.resolution()
     }
 
-    /// Side of the coarse blocks, cells.
-    pub fn coarse_cells(&self) -> usize {
-        self.coarse_cells
+    /// Number of coarse levels.
+    pub fn coarse_levels(&self) -> usize {
+        self.levels.len() - 1
     }
-}
-
-/// `out[c] = max of values[c + (a, b)]` over `a, b in [0, k)`, cells past
-/// the edge counting as `outside`.
-fn block_max(values: &[f32], w: usize, h: usize, k: usize, outside: f32) -> Vec<f32> {
-    let mut rows = vec![outside; values.len()];
-    for j in 0..h {
-        for i in 0..w {
-            let mut m = if i + k > w {
-                outside
-            } else {
-                f32::NEG_INFINITY
-            };
-            for a in 0..k.min(w - i) {
-                m = m.max(values[j * w + i + a]);
-            }
-            rows[j * w + i] = m;
-        }
-    }
-    let mut out = vec![outside; values.len()];
-    for j in 0..h {
-        for i in 0..w {
-            let mut m = if j + k > h {
-                outside
-            } else {
-                f32::NEG_INFINITY
-            };
-            for b in 0..k.min(h - j) {
-                m = m.max(rows[(j + b) * w + i]);
-            }
-            out[j * w + i] = m;
-        }
-    }
-    out
 }
 
 /// The search window: `|nx|, |ny| <= cells`, `|m| <= angles`.
@@ -149,65 +144,97 @@ pub struct Candidate {
     pub pose: Se2,
     /// Sum of the fine table over the points, the log-likelihood.
     pub score: f64,
-    /// Fine candidates scored.
+    /// Table sums computed (fine candidates and coarse blocks).
     pub evaluated: usize,
 }
 
-/// Points' cells (relative to the table's corner) for every angle of the
-/// window: `angles * points` entries, angle-major.
-struct RotatedCells {
+/// The points' cells (relative to the table's corner) under one angle: flat
+/// indices and their bounding box.
+struct AngleCells {
     cells: Vec<(i32, i32)>,
-    points: usize,
+    flat: Vec<isize>,
+    lo: (i32, i32),
+    hi: (i32, i32),
 }
 
-impl RotatedCells {
-    fn new(map: &LookupMap, points: &[Vector2<f64>], initial: &Se2, window: &SearchWindow) -> Self {
-        let res = map.resolution();
-        let b = map.bounds();
-        let mut cells = Vec::with_capacity(points.len() * (2 * window.angles as usize + 1));
-        for m in -window.angles..=window.angles {
+fn rotated_cells(
+    map: &LookupMap,
+    points: &[Vector2<f64>],
+    initial: &Se2,
+    window: &SearchWindow,
+) -> Vec<AngleCells> {
+    let res = map.resolution();
+    let b = map.bounds();
+    (-window.angles..=window.angles)
+        .map(|m| {
             let rot = So2::from_angle(initial.theta() + m as f64 * window.angular_step);
-            for p in points {
-                let q = rot.rotate(p) + initial.translation;
-                cells.push((
-                    (q.x / res).floor() as i32 - b.i0,
-                    (q.y / res).floor() as i32 - b.j0,
-                ));
+            let cells: Vec<(i32, i32)> = points
+                .iter()
+                .map(|p| {
+                    let q = rot.rotate(p) + initial.translation;
+                    (
+                        (q.x / res).floor() as i32 - b.i0,
+                        (q.y / res).floor() as i32 - b.j0,
+                    )
+                })
+                .collect();
+            let lo = cells
+                .iter()
+                .fold((i32::MAX, i32::MAX), |a, c| (a.0.min(c.0), a.1.min(c.1)));
+            let hi = cells
+                .iter()
+                .fold((i32::MIN, i32::MIN), |a, c| (a.0.max(c.0), a.1.max(c.1)));
+            let flat = cells
+                .iter()
+                .map(|&(i, j)| j as isize * b.width as isize + i as isize)
+                .collect();
+            AngleCells {
+                cells,
+                flat,
+                lo,
+                hi,
             }
-        }
-        Self {
-            cells,
-            points: points.len(),
-        }
-    }
-
-    fn angle(&self, m: usize) -> &[(i32, i32)] {
-        &self.cells[m * self.points..(m + 1) * self.points]
-    }
+        })
+        .collect()
 }
 
-/// Sum of `table` over `cells` shifted by `(nx, ny)`, `outside` for a cell
-/// past the table (for the coarse table, the largest fine value: a block
-/// starting outside may reach inside).
+/// Sum of `table` over the cells shifted by `(nx, ny)`, `outside` for a
+/// cell past the table.
 fn score(
     table: &[f32],
     bounds: &CellBox,
     outside: f32,
-    cells: &[(i32, i32)],
+    cells: &AngleCells,
     nx: i32,
     ny: i32,
 ) -> f64 {
-    let (w, h) = (bounds.width as u32, bounds.height as u32);
-    let mut sum = 0.0f64;
-    for &(ci, cj) in cells {
-        let (i, j) = ((ci + nx) as u32, (cj + ny) as u32);
-        sum += f64::from(if i < w && j < h {
-            table[j as usize * w as usize + i as usize]
-        } else {
-            outside
-        });
+    let (w, h) = (bounds.width as i32, bounds.height as i32);
+    let inside =
+        cells.lo.0 + nx >= 0 && cells.hi.0 + nx < w && cells.lo.1 + ny >= 0 && cells.hi.1 + ny < h;
+    let mut acc = [0.0f32; 4];
+    if inside {
+        let shift = ny as isize * w as isize + nx as isize;
+        let chunks = cells.flat.chunks_exact(4);
+        let rest = chunks.remainder();
+        for c in chunks {
+            for (a, &k) in acc.iter_mut().zip(c) {
+                *a += table[(k + shift) as usize];
+            }
+        }
+        for &k in rest {
+            acc[0] += table[(k + shift) as usize];
+        }
+    } else {
+        for &(ci, cj) in &cells.cells {
+            let (i, j) = (ci + nx, cj + ny);
+            acc[0] += if i >= 0 && i < w && j >= 0 && j < h {
+                table[(j * w + i) as usize]
+            } else {
+                outside
+            };
+        }
     }
-    sum
+    f64::from((acc[0] + acc[1]) + (acc[2] + acc[3]))
 }
 
 fn candidate_pose(initial: &Se2, res: f64, window: &SearchWindow, m: i32, nx: i32, ny: i32) -> Se2 {
@@ -219,23 +246,22 @@ fn candidate_pose(initial: &Se2, res: f64, window: &SearchWindow, m: i32, nx: i3
 }
 
 /// The best candidate of the window by scoring every fine candidate (the
-/// reference that [`search`] must equal). Ties go to the first in the order
-/// angle, then `ny`, then `nx`, each ascending.
+/// reference that [`search`] equals). Ties go to the smallest `(m, ny, nx)`.
 pub fn search_exhaustive(
     map: &LookupMap,
     points: &[Vector2<f64>],
     initial: &Se2,
     window: &SearchWindow,
 ) -> Candidate {
-    let rotated = RotatedCells::new(map, points, initial, window);
+    let rotated = rotated_cells(map, points, initial, window);
     let b = map.bounds();
     let mut best = (f64::NEG_INFINITY, 0, 0, 0);
     let mut evaluated = 0;
     for m in -window.angles..=window.angles {
-        let cells = rotated.angle((m + window.angles) as usize);
+        let cells = &rotated[(m + window.angles) as usize];
         for ny in -window.cells..=window.cells {
             for nx in -window.cells..=window.cells {
-                let s = score(&map.fine, &b, map.outside, cells, nx, ny);
+                let s = score(&map.levels[0], &b, map.outside, cells, nx, ny);
                 evaluated += 1;
                 if s > best.0 {
                     best = (s, m, nx, ny);
@@ -250,57 +276,124 @@ pub fn search_exhaustive(
     }
 }
 
-/// The best candidate of the window by branch and bound over the coarse
-/// blocks: blocks are expanded best bound first until no remaining bound
-/// exceeds the best fine score, so the result's score equals
-/// [`search_exhaustive`]'s.
+/// A block of translations `[nx, nx + 2^level) x [ny, ny + 2^level)` at
+/// angle `m`, with its bound.
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    bound: f64,
+    level: usize,
+    m: i32,
+    nx: i32,
+    ny: i32,
+}
+
+impl PartialEq for Node {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Node {}
+impl PartialOrd for Node {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Node {
+    /// Larger bound first, then finer level, then smaller `(m, ny, nx)`.
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.bound
+            .total_cmp(&other.bound)
+            .then(other.level.cmp(&self.level))
+            .then((other.m, other.ny, other.nx).cmp(&(self.m, self.ny, self.nx)))
+    }
+}
+
+/// The best candidate of the window by best-first branch and bound over
+/// the coarse blocks. Blocks are split until no remaining bound reaches
+/// the best fine score, so the result equals [`search_exhaustive`]'s (same
+/// score and, among ties, the same pose).
 pub fn search(
     map: &LookupMap,
     points: &[Vector2<f64>],
     initial: &Se2,
     window: &SearchWindow,
 ) -> Candidate {
-    let rotated = RotatedCells::new(map, points, initial, window);
+    let rotated = rotated_cells(map, points, initial, window);
     let b = map.bounds();
-    let k = map.coarse_cells as i32;
     let n = window.cells;
-    let mut blocks = Vec::new();
+    let span = (2 * n + 1) as usize;
+    let top = (usize::BITS - (span - 1).leading_zeros()) as usize;
+    let top = top.min(map.coarse_levels());
+    let table = |level: usize| {
+        let outside = if level == 0 {
+            map.outside
+        } else {
+            map.coarse_outside
+        };
+        (&map.levels[level], outside)
+    };
+    let bound = |level: usize, m: i32, nx: i32, ny: i32| {
+        let (t, outside) = table(level);
+        score(
+            t,
+            &b,
+            outside,
+            &rotated[(m + window.angles) as usize],
+            nx,
+            ny,
+        )
+    };
+    let mut heap = BinaryHeap::new();
+    let side = 1i32 << top;
+    let mut evaluated = 0;
     for m in -window.angles..=window.angles {
-        let cells = rotated.angle((m + window.angles) as usize);
         let mut ny = -n;
         while ny <= n {
             let mut nx = -n;
             while nx <= n {
-                blocks.push((
-                    score(&map.coarse, &b, map.coarse_outside, cells, nx, ny),
+                evaluated += 1;
+                heap.push(Node {
+                    bound: bound(top, m, nx, ny),
+                    level: top,
                     m,
                     nx,
                     ny,
-                ));
-                nx += k;
+                });
+                nx += side;
             }
-            ny += k;
+            ny += side;
         }
     }
-    blocks.sort_by(|a, c| {
-        c.0.total_cmp(&a.0)
-            .then((a.1, a.3, a.2).cmp(&(c.1, c.3, c.2)))
-    });
     let mut best = (f64::NEG_INFINITY, 0, 0, 0);
-    let mut evaluated = blocks.len();
-    for &(bound, m, bx, by) in &blocks {
-        if bound < best.0 {
+    while let Some(node) = heap.pop() {
+        if node.bound < best.0 {
             break;
         }
-        let cells = rotated.angle((m + window.angles) as usize);
-        for ny in by..(by + k).min(n + 1) {
-            for nx in bx..(bx + k).min(n + 1) {
-                let s = score(&map.fine, &b, map.outside, cells, nx, ny);
-                evaluated += 1;
-                let better = s > best.0 || (s == best.0 && (m, ny, nx) < (best.1, best.3, best.2));
-                if better {
-                    best = (s, m, nx, ny);
-                }
+        if node.level == 0 {
+            let better =
+                node.bound > best.0 || (node.m, node.ny, node.nx) < (best.1, best.3, best.2);
+            if better {
+                best = (node.bound, node.m, node.nx, node.ny);
+            }
+            continue;
+        }
+        let level = node.level - 1;
+        let half = 1i32 << level;
+        for (dx, dy) in [(0, 0), (half, 0), (0, half), (half, half)] {
+            let (nx, ny) = (node.nx + dx, node.ny + dy);
+            if nx > n || ny > n {
+                continue;
+            }
+            evaluated += 1;
+            let s = bound(level, node.m, nx, ny);
+            if s >= best.0 {
+                heap.push(Node {
+                    bound: s,
+                    level,
+                    m: node.m,
+                    nx,
+                    ny,
+                });
             }
         }
     }

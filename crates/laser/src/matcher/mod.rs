@@ -34,8 +34,10 @@ pub struct MatchConfig {
     /// Angular step, rad; `None`: Olson's rule, the resolution divided by
     /// the farthest return's range (no point moves more than a cell).
     pub angular_step: Option<f64>,
-    /// Side of the coarse table's blocks, cells.
-    pub coarse_cells: usize,
+    /// Coarse tables (blocks of 2, 4, ... `2^coarse_levels` cells); the
+    /// search starts from blocks of `2^coarse_levels` cells or the window,
+    /// whichever is smaller.
+    pub coarse_levels: usize,
     /// The per-point model of the lookup table and the refinement (its
     /// `beam_stride` subsamples the scan).
     pub field: LikelihoodField,
@@ -49,8 +51,8 @@ pub struct MatchConfig {
 }
 
 impl Default for MatchConfig {
-    /// A +-0.3 m, +-0.3 rad window, Olson's angular step, 4-cell coarse
-    /// blocks, the default likelihood field, 10 refinement iterations, a
+    /// A +-0.3 m, +-0.3 rad window, Olson's angular step, 5 coarse
+    /// levels (32-cell blocks), the default likelihood field, 10 refinement iterations, a
     /// floor of 1 mm and 0.1 mrad (numerical safety only: the information
     /// alone is consistent when `sigma_hit` matches the range noise), 5 cm
     /// scan-to-scan cells.
@@ -59,7 +61,7 @@ impl Default for MatchConfig {
             search_xy: 0.3,
             search_theta: 0.3,
             angular_step: None,
-            coarse_cells: 4,
+            coarse_levels: 5,
             field: LikelihoodField::default(),
             refine_iterations: 10,
             covariance_floor: [1e-3, 1e-3, 1e-4],
@@ -70,7 +72,7 @@ impl Default for MatchConfig {
 
 impl MatchConfig {
     /// Errors: a window not positive and finite, a non-positive angular
-    /// step, zero coarse cells, a negative floor, an invalid field.
+    /// step, more than 16 coarse levels, a negative floor, an invalid field.
     pub fn validate(&self) -> Result<(), LaserError> {
         let ok = |b: bool, m| {
             if b {
@@ -85,7 +87,7 @@ impl MatchConfig {
         if let Some(s) = self.angular_step {
             ok(positive(s), "angular_step must be positive")?;
         }
-        ok(self.coarse_cells >= 1, "coarse_cells must be at least 1")?;
+        ok(self.coarse_levels <= 16, "coarse_levels must be at most 16")?;
         ok(
             self.covariance_floor
                 .iter()
@@ -116,7 +118,7 @@ pub struct MatchResult {
     pub correlative_score: f64,
     /// Returns used.
     pub points: usize,
-    /// Fine candidates scored plus coarse blocks scored.
+    /// Table sums computed (coarse blocks and fine candidates).
     pub candidates: usize,
 }
 
@@ -233,10 +235,8 @@ fn search_bounds(
             hi = (hi.0.max(c.0), hi.1.max(c.1));
         }
     }
-    let margin = window.cells as usize
-        + config.coarse_cells
-        + (config.field.max_distance / resolution).ceil() as usize
-        + 1;
+    let margin =
+        window.cells as usize + (config.field.max_distance / resolution).ceil() as usize + 1;
     CellBox::spanning(lo, hi).grown(margin)
 }
 
@@ -258,7 +258,7 @@ pub fn match_scan_to_map(
         bounds,
         &config.field,
         scan.geometry.range_max,
-        config.coarse_cells,
+        config.coarse_levels,
     );
     Ok(match_points(
         &map,

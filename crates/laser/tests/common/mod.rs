@@ -8,6 +8,9 @@ use diptych_models::noise::standard_normal;
 use nalgebra::Vector2;
 use rand::Rng;
 
+/// A segment between two corners `(x, y)`, m.
+pub type Segment = ((f64, f64), (f64, f64));
+
 /// A world of wall segments, m.
 pub struct Room {
     pub walls: Vec<(Vector2<f64>, Vector2<f64>)>,
@@ -19,7 +22,7 @@ fn v(x: f64, y: f64) -> Vector2<f64> {
 
 impl Room {
     /// A closed polygon through `corners` plus free-standing segments.
-    pub fn new(corners: &[(f64, f64)], extra: &[((f64, f64), (f64, f64))]) -> Self {
+    pub fn new(corners: &[(f64, f64)], extra: &[Segment]) -> Self {
         let mut walls: Vec<_> = (0..corners.len())
             .map(|k| {
                 let a = corners[k];
