@@ -19,6 +19,30 @@
 //! `T_i^-1 T_j`; information matrices are stored in the tangent order of the
 //! variable (`[x, y, theta]` for SE2, `[omega, v]` for SE3, GTSAM's order).
 //! Units: metres, radians, seconds.
+//!
+//! A two-pose graph, built by hand and initialised by chaining its edge:
+//!
+//! ```
+//! use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId, initialise_by_chaining};
+//! use diptych_geometry::{LieGroup, Se2};
+//! use nalgebra::Matrix3;
+//!
+//! let mut graph = PoseGraph::default();
+//! graph.values.insert(VarId::Pose(0), Value::Pose2(Se2::identity()));
+//! graph.fixed.insert(VarId::Pose(0));
+//! graph.factors.push(Factor {
+//!     kind: FactorKind::Between2 {
+//!         from: VarId::Pose(0),
+//!         to: VarId::Pose(1),
+//!         z: Se2::new(1.0, 0.0, 0.5),
+//!         information: Matrix3::identity(),
+//!     },
+//!     line: None,
+//! });
+//! initialise_by_chaining(&mut graph);
+//! let Some(Value::Pose2(p1)) = graph.values.get(&VarId::Pose(1)) else { panic!() };
+//! assert!((p1.x() - 1.0).abs() < 1e-12 && (p1.theta() - 0.5).abs() < 1e-12);
+//! ```
 
 pub mod association;
 pub mod error;

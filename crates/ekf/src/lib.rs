@@ -20,6 +20,24 @@
 //! temporaries) and O(K) amortised for a new landmark (the covariance
 //! storage keeps room for more). The O(K^2) update is why EKF-SLAM does not
 //! scale past a few thousand landmarks.
+//!
+//! EKF-SLAM with known association over the simulator's loop:
+//!
+//! ```
+//! use diptych_core::OnlineEstimator;
+//! use diptych_datasets::simulator::{SimConfig, simulate};
+//! use diptych_ekf::{EkfConfig, EkfSlam};
+//!
+//! let stream = simulate(&SimConfig::default()).unwrap();
+//! let mut ekf = EkfSlam::new(EkfConfig::known()).unwrap();
+//! ekf.reset(&stream).unwrap();
+//! for step in &stream.steps {
+//!     ekf.step(step).unwrap();
+//! }
+//! let estimate = ekf.estimate();
+//! assert_eq!(estimate.trajectory.len(), stream.steps.len() + 1);
+//! assert!(estimate.pose_covariance.is_some());
+//! ```
 
 #![warn(missing_docs)]
 

@@ -33,6 +33,33 @@
 //! page of the report (`plots`, `bitmap`; plotters, png, ab_glyph). Without
 //! them the metrics, the runner and the report's JSON, CSV and TUM files
 //! are all there.
+//!
+//! Scoring an estimator's final estimate against the simulator's truth:
+//!
+//! ```
+//! use diptych_core::OnlineEstimator;
+//! use diptych_datasets::simulator::{SimConfig, simulate};
+//! use diptych_ekf::{EkfConfig, EkfSlam};
+//! use diptych_eval::{ScoreSettings, score_estimate};
+//!
+//! let stream = simulate(&SimConfig::default()).unwrap();
+//! let mut ekf = EkfSlam::new(EkfConfig::known()).unwrap();
+//! ekf.reset(&stream).unwrap();
+//! for step in &stream.steps {
+//!     ekf.step(step).unwrap();
+//! }
+//! let estimate = ekf.estimate();
+//! let score = score_estimate(
+//!     &stream,
+//!     &estimate.trajectory,
+//!     &estimate.landmarks,
+//!     None,
+//!     &ScoreSettings::default(),
+//! )
+//! .unwrap();
+//! let ate = score.ate.unwrap();
+//! assert!(ate.rmse < 1.0, "ATE {} m", ate.rmse);
+//! ```
 
 #![warn(missing_docs)]
 

@@ -32,6 +32,25 @@
 //! The filter reports estimates ([`diptych_core::OnlineEstimator::estimate`],
 //! the best particle's associations); scoring them against ground truth is
 //! `diptych-eval`'s job.
+//!
+//! FastSLAM 2.0 with maximum-likelihood association on the simulator's
+//! loop, step by step:
+//!
+//! ```
+//! use diptych_core::OnlineEstimator;
+//! use diptych_datasets::simulator::{SimConfig, simulate};
+//! use diptych_fastslam::{FastSlam, FastSlamConfig};
+//!
+//! let stream = simulate(&SimConfig::default()).unwrap();
+//! let config = FastSlamConfig { particles: 10, ..FastSlamConfig::default() };
+//! let mut filter = FastSlam::from_stream(config, &stream).unwrap();
+//! for step in &stream.steps {
+//!     filter.step(step).unwrap();
+//! }
+//! let estimate = filter.estimate();
+//! assert_eq!(estimate.trajectory.len(), stream.steps.len() + 1);
+//! assert!(!estimate.landmarks.is_empty());
+//! ```
 
 pub mod config;
 pub mod filter;
