@@ -14,6 +14,7 @@
 //! variable (`[x, y, theta]` for SE2, `[omega, v]` for SE3, GTSAM's order).
 
 mod builder;
+pub mod carmen;
 #[cfg(feature = "embedded")]
 pub mod embedded;
 pub mod error;
