@@ -74,6 +74,19 @@ pub enum Command {
     Incremental(IncrementalArgs),
     /// Every estimator on the same step stream: metrics, figures, report.
     Compare(CompareArgs),
+    /// Scores a trajectory against Kümmerle et al.'s relations: mean and
+    /// sample std of the translational (m, m^2) and rotational (deg, deg^2)
+    /// errors.
+    Relations {
+        /// The trajectory: a TUM file, or a CARMEN log whose scan poses hold
+        /// it (a corrected log; gzip or plain).
+        trajectory: PathBuf,
+        /// The relations file (`t1 t2 x y z roll pitch yaw` a line).
+        relations: PathBuf,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// The side-by-side demo: `compare` on the embedded loop world with
     /// every estimator, printing the table and writing the HTML report.
     Demo(DemoArgs),

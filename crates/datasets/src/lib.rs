@@ -23,6 +23,7 @@ pub mod g2o;
 pub mod isam;
 mod lines;
 pub mod mrclam;
+pub mod relations;
 pub mod simulator;
 pub mod source;
 #[cfg(feature = "embedded")]

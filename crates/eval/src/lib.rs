@@ -48,6 +48,7 @@ pub mod map;
 pub mod nees;
 #[cfg(feature = "figures")]
 pub mod plots;
+pub mod relations;
 pub mod report;
 pub mod resources;
 pub mod results;
@@ -72,6 +73,7 @@ pub use nees::{
     NeesBand, average_nees_band, nees, pose_nees_se2, pose_nees_se3,
     sample_covariance_is_degenerate,
 };
+pub use relations::{MeanStd, RelationsScore, relations_score};
 pub use report::{compare, write_report};
 pub use resources::{
     PeakMeter, TimeStats, parse_vm_hwm, peak_memory_bytes, reset_peak_memory,

@@ -8,6 +8,7 @@ mod fastslam;
 mod incremental;
 mod info;
 mod optimize;
+mod relations;
 mod simulate;
 
 use crate::CliError;
@@ -39,6 +40,11 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Fastslam(args) => fastslam::run(&args),
         Command::Incremental(args) => incremental::run(&args),
         Command::Compare(args) => compare::run(&args),
+        Command::Relations {
+            trajectory,
+            relations,
+            json,
+        } => relations::run(&trajectory, &relations, json),
         Command::Demo(args) => compare::demo(&args),
     }
 }
