@@ -21,6 +21,7 @@ pub mod error;
 pub mod format;
 pub mod g2o;
 pub mod isam;
+pub mod laser_simulator;
 mod lines;
 pub mod mrclam;
 pub mod relations;

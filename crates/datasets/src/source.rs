@@ -145,9 +145,18 @@ pub fn open(spec: &str, options: &SourceOptions) -> Result<Loaded, DatasetError>
 }
 
 fn simulated(world: &str, options: &SourceOptions) -> Result<Stream, DatasetError> {
+    if let Some(laser_world) = crate::laser_simulator::LaserWorld::from_name(world) {
+        return crate::laser_simulator::simulate_named(
+            &laser_world,
+            options.seed,
+            options.noise_scale,
+        )
+        .map_err(|e| DatasetError::Unrecognised(format!("simulator: {}", e.0)));
+    }
     let world = SimWorld::from_name(world).ok_or_else(|| {
         let names: Vec<&str> = crate::simulator::SIM_WORLDS
             .iter()
+            .chain(crate::laser_simulator::LASER_WORLDS.iter())
             .map(|(n, _)| *n)
             .collect();
         DatasetError::Unrecognised(format!(
