@@ -65,10 +65,16 @@ pub(crate) fn strided_returns(
         .map(|(k, r)| (scan.geometry.angle(k), *r))
 }
 
-/// End points, in the body frame, of the returns a stride selects.
-pub fn strided_points_in_body(scan: &LaserScan, stride: usize) -> Vec<Vector2<f64>> {
+/// End points, in the body frame, of the returns a stride selects that are
+/// shorter than `max_range` (m; infinite for all).
+pub fn strided_points_in_body(
+    scan: &LaserScan,
+    stride: usize,
+    max_range: f64,
+) -> Vec<Vector2<f64>> {
     let mount = &scan.geometry.mount;
     strided_returns(scan, stride)
+        .filter(|(_, r)| *r < max_range)
         .map(|(a, r)| mount.act(&Vector2::new(r * a.cos(), r * a.sin())))
         .collect()
 }
@@ -135,10 +141,12 @@ impl LikelihoodField {
         self.validate()?;
         check_scan_and_pose(scan, pose)?;
         let range_max = scan.geometry.range_max;
-        Ok(strided_points_in_body(scan, self.beam_stride)
-            .iter()
-            .map(|p| self.point_log_likelihood(map.at(&pose.act(p)), range_max))
-            .sum())
+        Ok(
+            strided_points_in_body(scan, self.beam_stride, f64::INFINITY)
+                .iter()
+                .map(|p| self.point_log_likelihood(map.at(&pose.act(p)), range_max))
+                .sum(),
+        )
     }
 
     /// Log-likelihood of `scan` at `pose` against `grid`, on a distance map
@@ -153,7 +161,7 @@ impl LikelihoodField {
     ) -> Result<f64, LaserError> {
         self.validate()?;
         check_scan_and_pose(scan, pose)?;
-        let points = strided_points_in_body(scan, self.beam_stride);
+        let points = strided_points_in_body(scan, self.beam_stride, f64::INFINITY);
         let Some(first) = points.first() else {
             return Ok(0.0);
         };

@@ -63,7 +63,7 @@ fn branch_and_bound_equals_the_exhaustive_search() {
         for _ in 0..5 {
             let truth = random_pose(&mut rng);
             let scan = room.scan(&truth, &laser(), 0.02, &mut rng);
-            let points = strided_points_in_body(&scan, 3);
+            let points = strided_points_in_body(&scan, 3, f64::INFINITY);
             let initial = truth.compose(&Se2::new(
                 rng.random_range(-0.15..0.15),
                 rng.random_range(-0.15..0.15),
@@ -226,6 +226,28 @@ fn bad_match_input_is_a_typed_error() {
         match_scan_to_map(&grid, &silent, &pose, &config),
         Err(LaserError::InvalidScan(_))
     ));
+    let near_only = MatchConfig {
+        max_point_range: Some(0.05),
+        ..config
+    };
+    assert!(matches!(
+        match_scan_to_map(&grid, &scan, &pose, &near_only),
+        Err(LaserError::InvalidScan(_))
+    ));
+    let negative = MatchConfig {
+        max_point_range: Some(-1.0),
+        ..config
+    };
+    assert!(matches!(
+        match_scan_to_map(&grid, &scan, &pose, &negative),
+        Err(LaserError::InvalidConfig(_))
+    ));
+    let within = MatchConfig {
+        max_point_range: Some(3.0),
+        ..config
+    };
+    let r = match_scan_to_map(&grid, &scan, &pose, &within).unwrap();
+    assert!(r.points < scan.points_in_body().len());
     // An empty map: the answer is the initial pose's neighbourhood, with a
     // covariance no smaller than the search window's prior.
     let empty = OccupancyGrid::new(0.1).unwrap();

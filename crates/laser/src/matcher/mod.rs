@@ -48,6 +48,9 @@ pub struct MatchConfig {
     /// Cell side of the grid built from the reference scan in
     /// [`match_scan_to_scan`], m.
     pub scan_to_scan_resolution: f64,
+    /// Returns at or beyond this range, m, are not matched (they widen
+    /// the window to prepare and are the least accurate); `None`: all.
+    pub max_point_range: Option<f64>,
 }
 
 impl Default for MatchConfig {
@@ -55,7 +58,7 @@ impl Default for MatchConfig {
     /// levels (32-cell blocks), the default likelihood field, 10 refinement iterations, a
     /// floor of 1 mm and 0.1 mrad (numerical safety only: the information
     /// alone is consistent when `sigma_hit` matches the range noise), 5 cm
-    /// scan-to-scan cells.
+    /// scan-to-scan cells, every return.
     fn default() -> Self {
         Self {
             search_xy: 0.3,
@@ -66,6 +69,7 @@ impl Default for MatchConfig {
             refine_iterations: 10,
             covariance_floor: [1e-3, 1e-3, 1e-4],
             scan_to_scan_resolution: 0.05,
+            max_point_range: None,
         }
     }
 }
@@ -94,6 +98,9 @@ impl MatchConfig {
                 .all(|f| *f >= 0.0 && f.is_finite()),
             "covariance_floor must be non-negative",
         )?;
+        if let Some(r) = self.max_point_range {
+            ok(r > 0.0 && !r.is_nan(), "max_point_range must be positive")?;
+        }
         ok(
             positive(self.scan_to_scan_resolution),
             "scan_to_scan_resolution must be positive",
@@ -127,9 +134,12 @@ fn points_of(scan: &LaserScan, config: &MatchConfig) -> Result<Vec<Vector2<f64>>
     if let Some(p) = scan.problem() {
         return Err(LaserError::InvalidScan(p));
     }
-    let points = strided_points_in_body(scan, config.field.beam_stride);
+    let max_range = config.max_point_range.unwrap_or(f64::INFINITY);
+    let points = strided_points_in_body(scan, config.field.beam_stride, max_range);
     if points.is_empty() {
-        return Err(LaserError::InvalidScan("the scan has no return to match"));
+        return Err(LaserError::InvalidScan(
+            "the scan has no return to match within range",
+        ));
     }
     Ok(points)
 }
