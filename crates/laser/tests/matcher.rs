@@ -123,14 +123,21 @@ fn residual_jacobian_matches_numerical_differentiation() {
 fn scan_to_map_recovers_known_offsets() {
     let (room, grid) = office_map(0.05, 5);
     let mut rng = ChaCha8Rng::seed_from_u64(6);
-    let config = MatchConfig::default();
+    // Offsets up to 0.3 m per body axis reach 0.3 * sqrt(2) m along a
+    // world axis: a 0.45 m window holds them.
+    let config = MatchConfig {
+        search_xy: 0.45,
+        search_theta: 0.25,
+        ..MatchConfig::default()
+    };
     let (mut worst_t, mut worst_r) = (0.0f64, 0.0f64);
+    let (mut refined_sum, mut correlative_sum) = (0.0, 0.0);
     for _ in 0..40 {
         let truth = random_pose(&mut rng);
         let scan = room.scan(&truth, &laser(), 0.02, &mut rng);
         let offset = Se2::new(
-            rng.random_range(-0.25..0.25),
-            rng.random_range(-0.25..0.25),
+            rng.random_range(-0.3..0.3),
+            rng.random_range(-0.3..0.3),
             rng.random_range(-0.2..0.2),
         );
         let initial = truth.compose(&offset);
@@ -138,10 +145,19 @@ fn scan_to_map_recovers_known_offsets() {
         let e = truth.local(&result.pose);
         worst_t = worst_t.max(e.fixed_rows::<2>(0).norm());
         worst_r = worst_r.max(e.z.abs());
+        refined_sum += e.fixed_rows::<2>(0).norm();
+        correlative_sum += truth
+            .local(&result.correlative_pose)
+            .fixed_rows::<2>(0)
+            .norm();
     }
-    println!("worst translation {worst_t} m, rotation {worst_r} rad");
     assert!(worst_t < 0.02, "translation error {worst_t} m");
     assert!(worst_r < 0.005, "rotation error {worst_r} rad");
+    // Refinement goes below the cell size of the correlative search.
+    assert!(
+        refined_sum < 0.6 * correlative_sum,
+        "refined {refined_sum}, correlative {correlative_sum}"
+    );
 }
 
 #[test]

@@ -276,6 +276,13 @@ pub fn search_exhaustive(
     }
 }
 
+/// The coarse levels whose blocks span a window of `2 * cells + 1`
+/// translations per axis: `ceil(log2(2 * cells + 1))`.
+pub fn levels_for(cells: i32) -> usize {
+    let span = (2 * cells.max(0) + 1) as usize;
+    (usize::BITS - (span - 1).leading_zeros()) as usize
+}
+
 /// A block of translations `[nx, nx + 2^level) x [ny, ny + 2^level)` at
 /// angle `m`, with its bound.
 #[derive(Clone, Copy, Debug)]
@@ -321,9 +328,7 @@ pub fn search(
     let rotated = rotated_cells(map, points, initial, window);
     let b = map.bounds();
     let n = window.cells;
-    let span = (2 * n + 1) as usize;
-    let top = (usize::BITS - (span - 1).leading_zeros()) as usize;
-    let top = top.min(map.coarse_levels());
+    let top = levels_for(n).min(map.coarse_levels());
     let table = |level: usize| {
         let outside = if level == 0 {
             map.outside

@@ -263,12 +263,15 @@ pub fn match_scan_to_map(
     let points = points_of(scan, config)?;
     check_pose(initial)?;
     let bounds = search_bounds(&points, grid.resolution(), initial, config);
+    let window = window_of(&points, grid.resolution(), config);
     let map = LookupMap::build(
         grid,
         bounds,
         &config.field,
         scan.geometry.range_max,
-        config.coarse_levels,
+        config
+            .coarse_levels
+            .min(correlative::levels_for(window.cells)),
     );
     Ok(match_points(
         &map,
