@@ -63,44 +63,46 @@ impl Default for InverseSensorModel {
     }
 }
 
-/// Per-scan marks of one tile: 0 untouched, [`FREE`] or [`OCCUPIED`].
-type Marks = Box<[u8; TILE_CELLS]>;
+/// Per-scan mark of a cell: untouched, [`FREE`] or [`OCCUPIED`].
 const FREE: u8 = 1;
 const OCCUPIED: u8 = 2;
 
-/// The tiles touched by one scan and their marks, with the last tile cached
+/// The tiles touched by one scan and their cells' marks (`TILE_CELLS`
+/// marks per tile, in `keys` order), with the last tile cached
 /// (consecutive cells of a ray are mostly in one tile).
 struct ScanMarks {
-    tiles: Vec<(TileKey, Marks)>,
+    keys: Vec<TileKey>,
+    marks: Vec<u8>,
     index: HashMap<TileKey, usize>,
-    last: Option<(TileKey, usize)>,
+    last: (TileKey, usize),
 }
 
 impl ScanMarks {
     fn new() -> Self {
         Self {
-            tiles: Vec::new(),
+            keys: Vec::new(),
+            marks: Vec::new(),
             index: HashMap::new(),
-            last: None,
+            last: ((i32::MIN, i32::MIN), usize::MAX),
         }
     }
 
+    #[inline]
     fn mark(&mut self, cell: Cell, value: u8) {
         let (key, local) = split(cell.0, cell.1);
-        let slot = match self.last {
-            Some((k, s)) if k == key => s,
-            _ => {
-                let next = self.tiles.len();
-                let s = *self.index.entry(key).or_insert(next);
-                if s == next {
-                    self.tiles.push((key, Box::new([0; TILE_CELLS])));
-                }
-                self.last = Some((key, s));
-                s
+        if key != self.last.0 {
+            let next = self.keys.len();
+            let slot = *self.index.entry(key).or_insert(next);
+            if slot == next {
+                self.keys.push(key);
+                self.marks.resize(self.marks.len() + TILE_CELLS, 0);
             }
-        };
-        let m = &mut self.tiles[slot].1[local];
-        *m = (*m).max(value);
+            self.last = (key, slot * TILE_CELLS);
+        }
+        let m = &mut self.marks[self.last.1 + local];
+        if *m < value {
+            *m = value;
+        }
     }
 }
 
@@ -176,15 +178,13 @@ impl InverseSensorModel {
             let last = traverse(&origin, &end, res, |c| marks.mark(c, FREE));
             marks.mark(last, if hit { OCCUPIED } else { FREE });
         }
-        for (key, tile_marks) in &marks.tiles {
+        // Indexed by mark; written branch-free so the loop vectorises.
+        let delta = [0.0, self.l_free, self.l_occ, 0.0];
+        for (key, tile_marks) in marks.keys.iter().zip(marks.marks.chunks_exact(TILE_CELLS)) {
             let tile = grid.tile_mut(*key);
-            for (cell, &m) in tile.cells.iter_mut().zip(tile_marks.iter()) {
-                let delta = match m {
-                    OCCUPIED => self.l_occ,
-                    FREE => self.l_free,
-                    _ => continue,
-                };
-                *cell = (*cell + delta).clamp(self.l_min, self.l_max);
+            for (cell, &m) in tile.cells.iter_mut().zip(tile_marks) {
+                let updated = (*cell + delta[usize::from(m & 3)]).clamp(self.l_min, self.l_max);
+                *cell = if m == 0 { *cell } else { updated };
             }
         }
         Ok(())

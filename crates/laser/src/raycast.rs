@@ -42,14 +42,15 @@ pub fn traverse(
     let steps = (last.0 - cell.0).unsigned_abs() + (last.1 - cell.1).unsigned_abs();
     for _ in 0..steps {
         visit(cell);
+        // Branch-free step choice: the axis alternates unpredictably.
         let x_first = cell.1 == last.1 || (cell.0 != last.0 && t_max.0 <= t_max.1);
-        if x_first {
-            cell.0 += step.0;
-            t_max.0 += t_delta.0;
+        let (sx, sy) = if x_first { (step.0, 0) } else { (0, step.1) };
+        cell = (cell.0 + sx, cell.1 + sy);
+        t_max = if x_first {
+            (t_max.0 + t_delta.0, t_max.1)
         } else {
-            cell.1 += step.1;
-            t_max.1 += t_delta.1;
-        }
+            (t_max.0, t_max.1 + t_delta.1)
+        };
     }
     cell
 }

@@ -26,6 +26,7 @@ impl Tile {
 }
 
 /// The tile holding cell `(i, j)` and the cell's index inside it.
+#[inline]
 pub fn split(i: i32, j: i32) -> (TileKey, usize) {
     let t = TILE_SIZE as i32;
     let key = (i.div_euclid(t), j.div_euclid(t));
