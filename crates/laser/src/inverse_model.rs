@@ -63,6 +63,10 @@ impl Default for InverseSensorModel {
     }
 }
 
+/// The longest beam integrated, in cells (beyond it a scan is refused
+/// rather than walked for minutes).
+pub const MAX_RAY_CELLS: f64 = (1u32 << 20) as f64;
+
 /// Per-scan mark of a cell: untouched, [`FREE`] or [`OCCUPIED`].
 const FREE: u8 = 1;
 const OCCUPIED: u8 = 2;
@@ -145,9 +149,11 @@ impl InverseSensorModel {
         Ok(())
     }
 
-    /// Integrates `scan`, taken at `pose` (`world_from_body`), into `grid`.
+    /// Integrates `scan`, taken at `pose` (`world_from_body`), into `grid`;
+    /// on error the grid is unchanged.
     ///
-    /// Errors: an invalid model or scan, a non-finite pose.
+    /// Errors: an invalid model or scan, a beam longer than
+    /// [`MAX_RAY_CELLS`], a non-finite pose.
     pub fn integrate(
         &self,
         grid: &mut OccupancyGrid,
@@ -173,6 +179,11 @@ impl InverseSensorModel {
                 (false, _, NoReturn::ClearUpTo(d)) => (d, false),
                 (false, _, NoReturn::Ignore) => continue,
             };
+            if length / res > MAX_RAY_CELLS {
+                return Err(LaserError::InvalidScan(
+                    "a beam is longer than 2^20 cells: the range limits do not fit the resolution",
+                ));
+            }
             let a = scan.geometry.angle(k);
             let end = sensor.act(&Vector2::new(length * a.cos(), length * a.sin()));
             let last = traverse(&origin, &end, res, |c| marks.mark(c, FREE));

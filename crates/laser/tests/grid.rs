@@ -205,6 +205,15 @@ fn bad_input_is_a_typed_error() {
         Err(LaserError::InvalidScan(_))
     ));
     assert_eq!(grid.tile_count(), 0);
+    // A beam too long to walk is refused and leaves the grid unchanged.
+    let mut far = scan.clone();
+    far.geometry.range_max = 1e9;
+    far.ranges[0] = 1e8;
+    assert!(matches!(
+        model.integrate(&mut grid, &far, &Se2::new(0.0, 0.0, 0.0)),
+        Err(LaserError::InvalidScan(_))
+    ));
+    assert_eq!(grid.tile_count(), 0);
 }
 
 /// The cells whose open square the segment meets, by sampling it densely.

@@ -7,8 +7,8 @@ use diptych_laser::likelihood::strided_points_in_body;
 use diptych_laser::matcher::correlative::{SearchWindow, search, search_exhaustive};
 use diptych_laser::matcher::refine::point_residual;
 use diptych_laser::{
-    InverseSensorModel, LaserError, LookupMap, MatchConfig, OccupancyGrid, match_scan_to_map,
-    match_scan_to_scan,
+    InverseSensorModel, LaserError, LookupMap, MatchConfig, OccupancyGrid, match_scan_to_lookup,
+    match_scan_to_map, match_scan_to_scan,
 };
 use nalgebra::{SVector, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -130,6 +130,8 @@ fn scan_to_map_recovers_known_offsets() {
         search_theta: 0.25,
         ..MatchConfig::default()
     };
+    let bounds = grid.known_box().unwrap().grown(30);
+    let everything = LookupMap::build(&grid, bounds, &config.field, laser().range_max, 5);
     let (mut worst_t, mut worst_r) = (0.0f64, 0.0f64);
     let (mut refined_sum, mut correlative_sum) = (0.0, 0.0);
     for _ in 0..40 {
@@ -142,6 +144,12 @@ fn scan_to_map_recovers_known_offsets() {
         );
         let initial = truth.compose(&offset);
         let result = match_scan_to_map(&grid, &scan, &initial, &config).unwrap();
+        // The window prepared for the scan holds everything the search
+        // reaches: the same answer as on the whole map.
+        let whole = match_scan_to_lookup(&everything, &scan, &initial, &config).unwrap();
+        assert_eq!(result.correlative_pose, whole.correlative_pose);
+        assert_eq!(result.correlative_score, whole.correlative_score);
+        assert!(result.pose.approx_eq(&whole.pose, 1e-9));
         let e = truth.local(&result.pose);
         worst_t = worst_t.max(e.fixed_rows::<2>(0).norm());
         worst_r = worst_r.max(e.z.abs());
@@ -264,6 +272,23 @@ fn bad_match_input_is_a_typed_error() {
     };
     let r = match_scan_to_map(&grid, &scan, &pose, &within).unwrap();
     assert!(r.points < scan.points_in_body().len());
+    // A return a kilometre away: Olson's step would rotate too many points,
+    // and with a set step the window to prepare is too large.
+    let mut far = scan.clone();
+    far.geometry.range_max = 1e9;
+    far.ranges[0] = 1e6;
+    assert!(matches!(
+        match_scan_to_map(&grid, &far, &pose, &config),
+        Err(LaserError::InvalidConfig(_))
+    ));
+    let stepped = MatchConfig {
+        angular_step: Some(0.01),
+        ..config
+    };
+    assert!(matches!(
+        match_scan_to_map(&grid, &far, &pose, &stepped),
+        Err(LaserError::InvalidScan(_))
+    ));
     // An empty map: the answer is the initial pose's neighbourhood, with a
     // covariance no smaller than the search window's prior.
     let empty = OccupancyGrid::new(0.1).unwrap();

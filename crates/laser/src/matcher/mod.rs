@@ -18,11 +18,17 @@ use crate::likelihood::{LikelihoodField, strided_points_in_body};
 use crate::window::CellBox;
 use correlative::{SearchWindow, search};
 use diptych_core::LaserScan;
-use diptych_geometry::{Se2, So2};
+use diptych_geometry::Se2;
 use nalgebra::{Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
 pub use correlative::LookupMap;
+
+/// The most points rotated by one search (angles times points).
+pub const MAX_ROTATED_POINTS: usize = 1 << 22;
+
+/// The largest grid window [`match_scan_to_map`] prepares, in cells.
+pub const MAX_WINDOW_CELLS: usize = 1 << 26;
 
 /// Search window, table and refinement settings of a match.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -152,17 +158,31 @@ fn check_pose(pose: &Se2) -> Result<(), LaserError> {
     }
 }
 
-fn window_of(points: &[Vector2<f64>], resolution: f64, config: &MatchConfig) -> SearchWindow {
+/// The search window of `points` at `resolution`.
+///
+/// Errors: more than [`MAX_ROTATED_POINTS`] rotated points (an angular
+/// step too fine for the window).
+fn window_of(
+    points: &[Vector2<f64>],
+    resolution: f64,
+    config: &MatchConfig,
+) -> Result<SearchWindow, LaserError> {
     let reach = points.iter().map(|p| p.norm()).fold(resolution, f64::max);
     let step = config
         .angular_step
         .unwrap_or(resolution / reach)
         .min(config.search_theta);
-    SearchWindow {
-        cells: (config.search_xy / resolution).ceil() as i32,
-        angles: (config.search_theta / step).ceil() as i32,
-        angular_step: step,
+    let angles = (config.search_theta / step).ceil();
+    if (2.0 * angles + 1.0) * points.len() as f64 > MAX_ROTATED_POINTS as f64 {
+        return Err(LaserError::InvalidConfig(
+            "the search would rotate more than 2^22 points: coarsen angular_step, narrow search_theta or lower max_point_range",
+        ));
     }
+    Ok(SearchWindow {
+        cells: (config.search_xy / resolution).ceil() as i32,
+        angles: angles as i32,
+        angular_step: step,
+    })
 }
 
 /// Matches `scan` against `map` around `initial`.
@@ -177,11 +197,13 @@ pub fn match_scan_to_lookup(
 ) -> Result<MatchResult, LaserError> {
     let points = points_of(scan, config)?;
     check_pose(initial)?;
+    let window = window_of(&points, map.resolution(), config)?;
     Ok(match_points(
         map,
         &points,
         scan.geometry.range_max,
         initial,
+        &window,
         config,
     ))
 }
@@ -191,10 +213,10 @@ fn match_points(
     points: &[Vector2<f64>],
     range_max: f64,
     initial: &Se2,
+    window: &SearchWindow,
     config: &MatchConfig,
 ) -> MatchResult {
-    let window = window_of(points, map.resolution(), config);
-    let best = search(map, points, initial, &window);
+    let best = search(map, points, initial, window);
     let refined = refine::refine(
         &map.distance,
         &config.field,
@@ -219,41 +241,54 @@ fn match_points(
     }
 }
 
-/// The cells a search of `points` around `initial` can reach (every angle
-/// of the window, every translation), grown by the distance cap so their
-/// distances are exact.
+/// The cells a search of `points` around `initial` can reach (each point's
+/// arc over the rotation window, shifted by every translation), grown by
+/// the distance cap so their distances are exact.
 fn search_bounds(
     points: &[Vector2<f64>],
     resolution: f64,
     initial: &Se2,
+    window: &SearchWindow,
     config: &MatchConfig,
 ) -> CellBox {
-    let window = window_of(points, resolution, config);
+    use std::f64::consts::{FRAC_PI_2, TAU};
+    let half = window.angles as f64 * window.angular_step;
+    let (mut lo, mut hi) = (initial.translation, initial.translation);
+    for p in points {
+        let rho = p.norm();
+        let phi = p.y.atan2(p.x) + initial.theta();
+        let mut include = |a: f64| {
+            let q = initial.translation + rho * Vector2::new(a.cos(), a.sin());
+            lo = lo.inf(&q);
+            hi = hi.sup(&q);
+        };
+        include(phi - half);
+        include(phi + half);
+        // The arc's extremes along x and y: the axis directions it sweeps.
+        for k in 0..4 {
+            let axis = k as f64 * FRAC_PI_2;
+            let a = axis + TAU * ((phi - half - axis) / TAU).ceil();
+            if a <= phi + half {
+                include(a);
+            }
+        }
+    }
     let cell = |q: Vector2<f64>| {
         (
             (q.x / resolution).floor() as i32,
             (q.y / resolution).floor() as i32,
         )
     };
-    let first = cell(initial.translation);
-    let (mut lo, mut hi) = (first, first);
-    for m in -window.angles..=window.angles {
-        let rot = So2::from_angle(initial.theta() + m as f64 * window.angular_step);
-        for p in points {
-            let c = cell(rot.rotate(p) + initial.translation);
-            lo = (lo.0.min(c.0), lo.1.min(c.1));
-            hi = (hi.0.max(c.0), hi.1.max(c.1));
-        }
-    }
     let margin =
-        window.cells as usize + (config.field.max_distance / resolution).ceil() as usize + 1;
-    CellBox::spanning(lo, hi).grown(margin)
+        window.cells as usize + (config.field.max_distance / resolution).ceil() as usize + 2;
+    CellBox::spanning(cell(lo), cell(hi)).grown(margin)
 }
 
 /// Matches `scan` against `grid` around `initial`: prepares the window of
 /// the grid the search can reach ([`LookupMap::build`]) and matches on it.
 ///
-/// Errors: as [`match_scan_to_lookup`].
+/// Errors: as [`match_scan_to_lookup`]; a window above
+/// [`MAX_WINDOW_CELLS`].
 pub fn match_scan_to_map(
     grid: &OccupancyGrid,
     scan: &LaserScan,
@@ -262,8 +297,13 @@ pub fn match_scan_to_map(
 ) -> Result<MatchResult, LaserError> {
     let points = points_of(scan, config)?;
     check_pose(initial)?;
-    let bounds = search_bounds(&points, grid.resolution(), initial, config);
-    let window = window_of(&points, grid.resolution(), config);
+    let window = window_of(&points, grid.resolution(), config)?;
+    let bounds = search_bounds(&points, grid.resolution(), initial, &window, config);
+    if bounds.len() > MAX_WINDOW_CELLS {
+        return Err(LaserError::InvalidScan(
+            "the match window exceeds 2^26 cells: lower max_point_range or the search window",
+        ));
+    }
     let map = LookupMap::build(
         grid,
         bounds,
@@ -278,6 +318,7 @@ pub fn match_scan_to_map(
         &points,
         scan.geometry.range_max,
         initial,
+        &window,
         config,
     ))
 }
