@@ -148,6 +148,14 @@ pub struct Candidate {
     pub evaluated: usize,
 }
 
+/// `floor(x)` as an integer without a libm call (the hot loop of the
+/// search); saturates like `as` outside the `i32` range.
+#[inline]
+fn floor_i32(x: f64) -> i32 {
+    let t = x as i32;
+    t - i32::from(x < f64::from(t))
+}
+
 /// The points' cells (relative to the table's corner) under one angle: flat
 /// indices and their bounding box.
 struct AngleCells {
@@ -172,10 +180,7 @@ fn rotated_cells(
                 .iter()
                 .map(|p| {
                     let q = rot.rotate(p) + initial.translation;
-                    (
-                        (q.x / res).floor() as i32 - b.i0,
-                        (q.y / res).floor() as i32 - b.j0,
-                    )
+                    (floor_i32(q.x / res) - b.i0, floor_i32(q.y / res) - b.j0)
                 })
                 .collect();
             let lo = cells
@@ -406,5 +411,28 @@ pub fn search(
         pose: candidate_pose(initial, map.resolution(), window, best.1, best.2, best.3),
         score: best.0,
         evaluated,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::floor_i32;
+
+    #[test]
+    fn integer_floor_matches_floor() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1e-12,
+            0.0,
+            1e-12,
+            0.999,
+            1.0,
+            3.7,
+            -1e6 - 0.5,
+            1e9,
+        ] {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
     }
 }

@@ -110,7 +110,7 @@ pub fn refine(
             }
             step *= 0.5;
         }
-        if !accepted || step.norm() < 1e-7 {
+        if !accepted || step.norm() < 1e-6 {
             break;
         }
     }
