@@ -27,33 +27,37 @@ const FAR: f64 = 1e20;
 
 /// `out[q] = min_p (q - p)^2 + f[p]` for every `q` (the 1D squared distance
 /// transform of the sampled function `f`), with scratch `v` and `z` reused
-/// across calls. `f` and `out` have equal lengths.
+/// across calls. `f` and `out` have equal lengths. Samples at or above
+/// `1e20` are absent (infinite); where every sample is absent the output
+/// is `1e20`.
 pub fn squared_distance_1d(f: &[f64], out: &mut [f64], v: &mut Vec<usize>, z: &mut Vec<f64>) {
-    let n = f.len();
-    if n == 0 {
-        return;
-    }
     v.clear();
     z.clear();
-    v.push(0);
     z.push(f64::NEG_INFINITY);
-    z.push(f64::INFINITY);
-    for q in 1..n {
-        let fq = f[q] + (q * q) as f64;
-        loop {
-            let p = *v.last().expect("the envelope is never empty here");
-            let s = (fq - (f[p] + (p * p) as f64)) / (2.0 * (q - p) as f64);
-            if s <= z[v.len() - 1] && v.len() > 1 {
+    for (q, &fq) in f.iter().enumerate() {
+        if fq >= FAR {
+            continue;
+        }
+        let lifted = fq + (q * q) as f64;
+        // Drop the parabolas the new one hides, then append it.
+        let mut s = f64::NEG_INFINITY;
+        while let Some(&p) = v.last() {
+            s = (lifted - (f[p] + (p * p) as f64)) / (2.0 * (q - p) as f64);
+            if s <= z[v.len() - 1] {
                 v.pop();
                 z.pop();
             } else {
-                v.push(q);
-                let last = z.len() - 1;
-                z[last] = s;
-                z.push(f64::INFINITY);
                 break;
             }
         }
+        v.push(q);
+        let last = z.len() - 1;
+        z[last] = s;
+        z.push(f64::INFINITY);
+    }
+    if v.is_empty() {
+        out.fill(FAR);
+        return;
     }
     let mut k = 0;
     for (q, o) in out.iter_mut().enumerate() {
@@ -66,36 +70,52 @@ pub fn squared_distance_1d(f: &[f64], out: &mut [f64], v: &mut Vec<usize>, z: &m
 }
 
 /// Squared distances, in cells, from each cell of `window` to the nearest
-/// cell whose log-odds exceed `occupied_above` (a huge value if none).
-pub(crate) fn squared_cells(window: &CellWindow<f32>, occupied_above: f32) -> Vec<f64> {
+/// cell whose log-odds exceed `occupied_above`, exact up to `cap_cells^2`
+/// (beyond it, at least `cap_cells^2`; `1e20` where no obstacle is near).
+///
+/// The column pass is the exact 1D distance of a binary image (two sweeps,
+/// Meijster et al. 2000); column distances beyond the cap are dropped, as
+/// they cannot give a distance within it; the row pass is the lower
+/// envelope of [`squared_distance_1d`].
+pub(crate) fn squared_cells(
+    window: &CellWindow<f32>,
+    occupied_above: f32,
+    cap_cells: f64,
+) -> Vec<f64> {
     let (w, h) = (window.bounds.width, window.bounds.height);
-    let mut sq: Vec<f64> = window
-        .data
-        .iter()
-        .map(|&l| if l > occupied_above { 0.0 } else { FAR })
-        .collect();
-    let (mut v, mut z) = (Vec::new(), Vec::new());
-    let mut column = vec![0.0; h];
-    let mut out = vec![0.0; w.max(h)];
+    let limit = cap_cells.max(0.0).ceil() as usize + 1;
+    let mut sq = vec![FAR; w * h];
+    let mut g = vec![usize::MAX; h];
     for i in 0..w {
-        let mut any = false;
-        for (j, c) in column.iter_mut().enumerate() {
-            *c = sq[j * w + i];
-            any |= *c == 0.0;
+        let mut last = None;
+        for (j, gj) in g.iter_mut().enumerate() {
+            if window.data[j * w + i] > occupied_above {
+                last = Some(j);
+            }
+            *gj = last.map_or(usize::MAX, |l| j - l);
         }
-        // A column without an obstacle stays at FAR: skip its pass.
-        if !any {
-            continue;
-        }
-        squared_distance_1d(&column, &mut out[..h], &mut v, &mut z);
-        for (j, &o) in out[..h].iter().enumerate() {
-            sq[j * w + i] = o;
+        let mut next = None;
+        for j in (0..h).rev() {
+            if window.data[j * w + i] > occupied_above {
+                next = Some(j);
+            }
+            if let Some(n) = next {
+                g[j] = g[j].min(n - j);
+            }
+            if g[j] <= limit {
+                sq[j * w + i] = (g[j] * g[j]) as f64;
+            }
         }
     }
+    let (mut v, mut z) = (Vec::new(), Vec::new());
+    let mut out = vec![0.0; w];
     for j in 0..h {
         let row = &mut sq[j * w..(j + 1) * w];
-        squared_distance_1d(row, &mut out[..w], &mut v, &mut z);
-        row.copy_from_slice(&out[..w]);
+        if row.iter().all(|&x| x >= FAR) {
+            continue;
+        }
+        squared_distance_1d(row, &mut out, &mut v, &mut z);
+        row.copy_from_slice(&out);
     }
     sq
 }
@@ -104,7 +124,12 @@ impl DistanceMap {
     /// The distance transform of the cells of `window` whose log-odds
     /// exceed `occupied_above`.
     pub fn from_window(window: &CellWindow<f32>, occupied_above: f32, max_distance: f64) -> Self {
-        Self::from_squared(window, &squared_cells(window, occupied_above), max_distance)
+        let cap_cells = max_distance / window.resolution;
+        Self::from_squared(
+            window,
+            &squared_cells(window, occupied_above, cap_cells),
+            max_distance,
+        )
     }
 
     /// The map of squared distances in cells (from [`squared_cells`]).

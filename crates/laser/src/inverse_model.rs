@@ -11,7 +11,7 @@
 //! nothing ([`NoReturn`]).
 
 use crate::error::LaserError;
-use crate::grid::{Cell, OccupancyGrid};
+use crate::grid::{Cell, OccupancyGrid, log_odds};
 use crate::raycast::traverse;
 use crate::tile::{TILE_CELLS, TileKey, split};
 use diptych_core::LaserScan;
@@ -53,8 +53,8 @@ impl Default for InverseSensorModel {
     /// used, no-return beams ignored.
     fn default() -> Self {
         Self {
-            l_occ: (0.7f32 / 0.3).ln(),
-            l_free: (0.4f32 / 0.6).ln(),
+            l_occ: log_odds(0.7) as f32,
+            l_free: log_odds(0.4) as f32,
             l_min: -5.0,
             l_max: 5.0,
             usable_range: None,

@@ -29,7 +29,6 @@ pub use error::LaserError;
 pub use grid::{Cell, OccupancyGrid};
 pub use inverse_model::{InverseSensorModel, NoReturn};
 pub use likelihood::{EndPointModel, LikelihoodField};
-
 pub use matcher::{
     LookupMap, MatchConfig, MatchResult, match_scan_to_lookup, match_scan_to_map,
     match_scan_to_scan,

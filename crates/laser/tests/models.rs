@@ -47,16 +47,19 @@ proptest! {
     }
 
     #[test]
-    fn one_dimensional_transform_equals_brute_force(f in proptest::collection::vec(0.0..50.0f64, 1..40)) {
+    fn one_dimensional_transform_equals_brute_force(
+        f in proptest::collection::vec(prop_oneof![0.0..50.0f64, Just(1e20)], 1..40),
+    ) {
         let mut out = vec![0.0; f.len()];
         squared_distance_1d(&f, &mut out, &mut Vec::new(), &mut Vec::new());
         for (q, o) in out.iter().enumerate() {
             let brute = f
                 .iter()
                 .enumerate()
+                .filter(|(_, fp)| **fp < 1e20)
                 .map(|(p, fp)| (q as f64 - p as f64).powi(2) + fp)
-                .fold(f64::INFINITY, f64::min);
-            prop_assert!((o - brute).abs() < 1e-9);
+                .fold(1e20, f64::min);
+            prop_assert!((o - brute).abs() < 1e-9, "{} vs {}", o, brute);
         }
     }
 }

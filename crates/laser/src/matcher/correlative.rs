@@ -53,9 +53,9 @@ impl LookupMap {
         coarse_levels: usize,
     ) -> Self {
         let window = grid.snapshot(bounds);
-        let squared = squared_cells(&window, field.occupied_above);
-        let distance = DistanceMap::from_squared(&window, &squared, field.max_distance);
         let res = grid.resolution();
+        let squared = squared_cells(&window, field.occupied_above, field.max_distance / res);
+        let distance = DistanceMap::from_squared(&window, &squared, field.max_distance);
         let cap_cells = (field.max_distance / res).ceil() as usize;
         let last = cap_cells * cap_cells + 1;
         let lut: Vec<f32> = (0..=last)
