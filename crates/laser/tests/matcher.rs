@@ -150,6 +150,17 @@ fn scan_to_map_recovers_known_offsets() {
         assert_eq!(result.correlative_pose, whole.correlative_pose);
         assert_eq!(result.correlative_score, whole.correlative_score);
         assert!(result.pose.approx_eq(&whole.pose, 1e-9));
+        // The search's score is the likelihood field model at cell
+        // resolution (one model, two uses).
+        let model = config
+            .field
+            .log_likelihood(&everything.distance, &scan, &result.correlative_pose)
+            .unwrap();
+        assert!(
+            (model - result.correlative_score).abs() < 1e-3 * model.abs(),
+            "{model} vs {}",
+            result.correlative_score
+        );
         let e = truth.local(&result.pose);
         worst_t = worst_t.max(e.fixed_rows::<2>(0).norm());
         worst_r = worst_r.max(e.z.abs());
