@@ -8,7 +8,7 @@ use diptych_laser::matcher::correlative::{SearchWindow, search, search_exhaustiv
 use diptych_laser::matcher::refine::point_residual;
 use diptych_laser::{
     InverseSensorModel, LaserError, LookupMap, MatchConfig, OccupancyGrid, match_scan_to_lookup,
-    match_scan_to_map, match_scan_to_scan,
+    match_scan_to_map, match_scan_to_scan, prepare_for_scan,
 };
 use nalgebra::{SVector, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -147,6 +147,11 @@ fn scan_to_map_recovers_known_offsets() {
         // The window prepared for the scan holds everything the search
         // reaches: the same answer as on the whole map.
         let whole = match_scan_to_lookup(&everything, &scan, &initial, &config).unwrap();
+        let prepared = prepare_for_scan(&grid, &scan, &initial, &config).unwrap();
+        assert_eq!(
+            match_scan_to_lookup(&prepared, &scan, &initial, &config).unwrap(),
+            result
+        );
         assert_eq!(result.correlative_pose, whole.correlative_pose);
         assert_eq!(result.correlative_score, whole.correlative_score);
         assert!(result.pose.approx_eq(&whole.pose, 1e-9));

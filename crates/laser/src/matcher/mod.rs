@@ -284,17 +284,20 @@ fn search_bounds(
     CellBox::spanning(cell(lo), cell(hi)).grown(margin)
 }
 
-/// Matches `scan` against `grid` around `initial`: prepares the window of
-/// the grid the search can reach ([`LookupMap::build`]) and matches on it.
+/// The window of `grid` that a match of `scan` around `initial` can
+/// reach, prepared ([`LookupMap::build`], with the coarse levels the
+/// window needs). Keep it to score more poses of the same scan against the
+/// same grid (`config.field.log_likelihood(&map.distance, ..)`, e.g. the
+/// samples of a proposal around the match).
 ///
 /// Errors: as [`match_scan_to_lookup`]; a window above
 /// [`MAX_WINDOW_CELLS`].
-pub fn match_scan_to_map(
+pub fn prepare_for_scan(
     grid: &OccupancyGrid,
     scan: &LaserScan,
     initial: &Se2,
     config: &MatchConfig,
-) -> Result<MatchResult, LaserError> {
+) -> Result<LookupMap, LaserError> {
     let points = points_of(scan, config)?;
     check_pose(initial)?;
     let window = window_of(&points, grid.resolution(), config)?;
@@ -304,7 +307,7 @@ pub fn match_scan_to_map(
             "the match window exceeds 2^26 cells: lower max_point_range or the search window",
         ));
     }
-    let map = LookupMap::build(
+    Ok(LookupMap::build(
         grid,
         bounds,
         &config.field,
@@ -312,15 +315,21 @@ pub fn match_scan_to_map(
         config
             .coarse_levels
             .min(correlative::levels_for(window.cells)),
-    );
-    Ok(match_points(
-        &map,
-        &points,
-        scan.geometry.range_max,
-        initial,
-        &window,
-        config,
     ))
+}
+
+/// Matches `scan` against `grid` around `initial`: [`prepare_for_scan`]
+/// then [`match_scan_to_lookup`].
+///
+/// Errors: as [`prepare_for_scan`].
+pub fn match_scan_to_map(
+    grid: &OccupancyGrid,
+    scan: &LaserScan,
+    initial: &Se2,
+    config: &MatchConfig,
+) -> Result<MatchResult, LaserError> {
+    let map = prepare_for_scan(grid, scan, initial, config)?;
+    match_scan_to_lookup(&map, scan, initial, config)
 }
 
 /// Matches `scan` against `reference`: the pose of `scan`'s body in
