@@ -6,9 +6,13 @@
 //! Gaussian prior whose standard deviations are the search window's
 //! half-widths `a` (m) and `b` (rad), so a direction the scan does not
 //! constrain (a corridor's axis) gets the window's extent rather than an
-//! infinite variance; `floor` (m, m, rad) bounds the variance below by the
-//! resolution the map can resolve. The result is symmetric positive
-//! definite.
+//! infinite variance; `floor` (standard deviations, m, m, rad) is added so
+//! no variance is below it. The result is symmetric positive definite.
+//! The information treats the points as independent: it is consistent
+//! when `sigma_hit` covers the range noise (in this crate's tests, 5 cm
+//! cells and `sigma_hit` equal to the simulated range noise, the NEES over
+//! 100 seeded trials lies in the 99% chi-square band); errors shared by
+//! many points (a map drawn from wrong poses) are not in it.
 
 use nalgebra::Matrix3;
 

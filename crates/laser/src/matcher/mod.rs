@@ -62,8 +62,8 @@ pub struct MatchConfig {
 impl Default for MatchConfig {
     /// A +-0.3 m, +-0.3 rad window, Olson's angular step, 5 coarse
     /// levels (32-cell blocks), the default likelihood field, 10 refinement iterations, a
-    /// floor of 1 mm and 0.1 mrad (numerical safety only: the information
-    /// alone is consistent when `sigma_hit` matches the range noise), 5 cm
+    /// floor of 1 mm and 0.1 mrad (numerical safety only, see
+    /// [`covariance`]), 5 cm
     /// scan-to-scan cells, every return.
     fn default() -> Self {
         Self {
