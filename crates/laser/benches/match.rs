@@ -1,7 +1,8 @@
 //! The per-scan work of grid FastSLAM and the laser pose graph on a mapped
 //! synthetic office (10 m x 8 m, 5 cm cells, a 360-beam scan): matching a
 //! scan against a particle's grid (window snapshot, distance transform,
-//! tables, branch-and-bound search, refinement), the search alone on a
+//! tables, branch-and-bound search, refinement; freshly allocated or in
+//! reused buffers), the search alone on a
 //! prepared map, and integrating a scan into a grid shared with a clone.
 
 #[path = "../tests/common/mod.rs"]
@@ -51,6 +52,20 @@ fn bench_match(c: &mut Criterion) {
     });
     c.bench_function("match_scan_to_map/180_beams", |b| {
         b.iter(|| match_scan_to_map(black_box(&grid), &scan, &initial, &strided).unwrap())
+    });
+    let mut reused = diptych_laser::prepare_for_scan(&grid, &scan, &initial, &config).unwrap();
+    c.bench_function("match_scan_to_map/360_beams_reused_buffers", |b| {
+        b.iter(|| {
+            diptych_laser::prepare_for_scan_into(
+                &mut reused,
+                black_box(&grid),
+                &scan,
+                &initial,
+                &config,
+            )
+            .unwrap();
+            match_scan_to_lookup(&reused, &scan, &initial, &config).unwrap()
+        })
     });
     let bounds = grid.known_box().unwrap().grown(24);
     c.bench_function("lookup_build/office", |b| {

@@ -81,10 +81,12 @@ pub(crate) fn squared_cells(
     window: &CellWindow<f32>,
     occupied_above: f32,
     cap_cells: f64,
-) -> Vec<f64> {
+    sq: &mut Vec<f64>,
+) {
     let (w, h) = (window.bounds.width, window.bounds.height);
     let limit = cap_cells.max(0.0).ceil() as usize + 1;
-    let mut sq = vec![FAR; w * h];
+    sq.clear();
+    sq.resize(w * h, FAR);
     let mut g = vec![usize::MAX; h];
     for i in 0..w {
         let mut last = None;
@@ -117,40 +119,41 @@ pub(crate) fn squared_cells(
         squared_distance_1d(row, &mut out, &mut v, &mut z);
         row.copy_from_slice(&out);
     }
-    sq
 }
 
 impl DistanceMap {
     /// The distance transform of the cells of `window` whose log-odds
     /// exceed `occupied_above`.
     pub fn from_window(window: &CellWindow<f32>, occupied_above: f32, max_distance: f64) -> Self {
-        let cap_cells = max_distance / window.resolution;
-        Self::from_squared(
+        let mut squared = Vec::new();
+        squared_cells(
             window,
-            &squared_cells(window, occupied_above, cap_cells),
+            occupied_above,
+            max_distance / window.resolution,
+            &mut squared,
+        );
+        let mut map = Self {
+            distances: CellWindow::filled(window.bounds, window.resolution, 0.0),
             max_distance,
-        )
+        };
+        map.refill(window, &squared, max_distance);
+        map
     }
 
-    /// The map of squared distances in cells (from [`squared_cells`]).
-    pub(crate) fn from_squared(
-        window: &CellWindow<f32>,
-        squared: &[f64],
-        max_distance: f64,
-    ) -> Self {
+    /// Replaces this map by the one of the squared distances in cells
+    /// `squared` (from [`squared_cells`]) over `window`'s cells, reusing
+    /// the allocation.
+    pub(crate) fn refill(&mut self, window: &CellWindow<f32>, squared: &[f64], max_distance: f64) {
         let res = window.resolution;
-        let data = squared
-            .iter()
-            .map(|&d2| (d2.sqrt() * res).min(max_distance) as f32)
-            .collect();
-        Self {
-            distances: CellWindow {
-                bounds: window.bounds,
-                resolution: res,
-                data,
-            },
-            max_distance,
-        }
+        self.max_distance = max_distance;
+        self.distances.bounds = window.bounds;
+        self.distances.resolution = res;
+        self.distances.data.clear();
+        self.distances.data.extend(
+            squared
+                .iter()
+                .map(|&d2| (d2.sqrt() * res).min(max_distance) as f32),
+        );
     }
 
     /// The distance transform of `grid` over `bounds`.

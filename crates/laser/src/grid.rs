@@ -145,8 +145,18 @@ impl OccupancyGrid {
     /// tile exists), one tree lookup per tile.
     pub fn snapshot(&self, bounds: CellBox) -> CellWindow<f32> {
         let mut window = CellWindow::filled(bounds, self.resolution, 0.0f32);
+        self.snapshot_into(bounds, &mut window);
+        window
+    }
+
+    /// [`OccupancyGrid::snapshot`] into `window`, reusing its allocation.
+    pub fn snapshot_into(&self, bounds: CellBox, window: &mut CellWindow<f32>) {
+        window.bounds = bounds;
+        window.resolution = self.resolution;
+        window.data.clear();
+        window.data.resize(bounds.len(), 0.0);
         if bounds.is_empty() {
-            return window;
+            return;
         }
         let t = TILE_SIZE as i32;
         let i1 = bounds.i0 + bounds.width as i32 - 1;
@@ -170,7 +180,6 @@ impl OccupancyGrid {
                 }
             }
         }
-        window
     }
 }
 

@@ -31,7 +31,7 @@ pub use inverse_model::{InverseSensorModel, NoReturn};
 pub use likelihood::{EndPointModel, LikelihoodField};
 pub use matcher::{
     LookupMap, MatchConfig, MatchResult, match_scan_to_lookup, match_scan_to_map,
-    match_scan_to_scan, prepare_for_scan,
+    match_scan_to_scan, prepare_for_scan, prepare_for_scan_into,
 };
 pub use output::{CellState, MapImage, read_map_server, write_map_server, write_png};
 pub use window::{CellBox, CellWindow};

@@ -8,7 +8,7 @@ use diptych_laser::matcher::correlative::{SearchWindow, search, search_exhaustiv
 use diptych_laser::matcher::refine::point_residual;
 use diptych_laser::{
     InverseSensorModel, LaserError, LookupMap, MatchConfig, OccupancyGrid, match_scan_to_lookup,
-    match_scan_to_map, match_scan_to_scan, prepare_for_scan,
+    match_scan_to_map, match_scan_to_scan, prepare_for_scan, prepare_for_scan_into,
 };
 use nalgebra::{SVector, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -132,6 +132,7 @@ fn scan_to_map_recovers_known_offsets() {
     };
     let bounds = grid.known_box().unwrap().grown(30);
     let everything = LookupMap::build(&grid, bounds, &config.field, laser().range_max, 5);
+    let mut reused = LookupMap::build(&grid, bounds.grown(5), &config.field, 20.0, 8);
     let (mut worst_t, mut worst_r) = (0.0f64, 0.0f64);
     let (mut refined_sum, mut correlative_sum) = (0.0, 0.0);
     for _ in 0..40 {
@@ -150,6 +151,13 @@ fn scan_to_map_recovers_known_offsets() {
         let prepared = prepare_for_scan(&grid, &scan, &initial, &config).unwrap();
         assert_eq!(
             match_scan_to_lookup(&prepared, &scan, &initial, &config).unwrap(),
+            result
+        );
+        // A map rebuilt in place (after holding another window, with more
+        // levels) answers as a fresh one.
+        prepare_for_scan_into(&mut reused, &grid, &scan, &initial, &config).unwrap();
+        assert_eq!(
+            match_scan_to_lookup(&reused, &scan, &initial, &config).unwrap(),
             result
         );
         assert_eq!(result.correlative_pose, whole.correlative_pose);

@@ -16,7 +16,7 @@
 use crate::distance::{DistanceMap, squared_cells};
 use crate::grid::OccupancyGrid;
 use crate::likelihood::LikelihoodField;
-use crate::window::CellBox;
+use crate::window::{CellBox, CellWindow};
 use diptych_geometry::{Se2, So2};
 use nalgebra::Vector2;
 use std::cmp::Ordering;
@@ -25,18 +25,25 @@ use std::collections::BinaryHeap;
 /// A grid prepared for matching: its distance map, the fine table of
 /// per-point log-likelihoods (the likelihood field at cell resolution) and
 /// the coarse upper-bound tables. Build once per map and reuse it for every
-/// scan matched against that map.
+/// scan matched against that map; [`LookupMap::rebuild`] prepares another
+/// window in the same allocations (the per-particle use).
 #[derive(Clone, Debug)]
 pub struct LookupMap {
     /// Distances to the nearest obstacle, for refinement.
     pub distance: DistanceMap,
     /// `levels[h]`: the block maximum over `2^h` cells; `levels[0]` fine.
     levels: Vec<Vec<f32>>,
+    /// Levels in use (`levels` may hold more allocations).
+    used: usize,
     /// Fine value of a cell past the table (the distance cap's).
     outside: f32,
     /// Coarse value past the table: the largest fine value (a block
     /// starting outside may reach inside).
     coarse_outside: f32,
+    /// Reused buffers: the grid's log-odds, squared distances, a pass.
+    snapshot: CellWindow<f32>,
+    squared: Vec<f64>,
+    rows: Vec<f32>,
 }
 
 impl LookupMap {
@@ -52,10 +59,48 @@ impl LookupMap {
         range_max: f64,
         coarse_levels: usize,
     ) -> Self {
-        let window = grid.snapshot(bounds);
+        let empty = CellBox {
+            i0: 0,
+            j0: 0,
+            width: 0,
+            height: 0,
+        };
+        let mut map = Self {
+            distance: DistanceMap {
+                distances: CellWindow::filled(empty, grid.resolution(), 0.0),
+                max_distance: field.max_distance,
+            },
+            levels: Vec::new(),
+            used: 0,
+            outside: 0.0,
+            coarse_outside: 0.0,
+            snapshot: CellWindow::filled(empty, grid.resolution(), 0.0),
+            squared: Vec::new(),
+            rows: Vec::new(),
+        };
+        map.rebuild(grid, bounds, field, range_max, coarse_levels);
+        map
+    }
+
+    /// [`LookupMap::build`] into this map's allocations.
+    pub fn rebuild(
+        &mut self,
+        grid: &OccupancyGrid,
+        bounds: CellBox,
+        field: &LikelihoodField,
+        range_max: f64,
+        coarse_levels: usize,
+    ) {
         let res = grid.resolution();
-        let squared = squared_cells(&window, field.occupied_above, field.max_distance / res);
-        let distance = DistanceMap::from_squared(&window, &squared, field.max_distance);
+        grid.snapshot_into(bounds, &mut self.snapshot);
+        squared_cells(
+            &self.snapshot,
+            field.occupied_above,
+            field.max_distance / res,
+            &mut self.squared,
+        );
+        self.distance
+            .refill(&self.snapshot, &self.squared, field.max_distance);
         let cap_cells = (field.max_distance / res).ceil() as usize;
         let last = cap_cells * cap_cells + 1;
         let lut: Vec<f32> = (0..=last)
@@ -64,49 +109,53 @@ impl LookupMap {
                 field.point_log_likelihood(d, range_max) as f32
             })
             .collect();
-        let fine: Vec<f32> = squared
-            .iter()
-            .map(|&d2| lut[(d2.min(last as f64)) as usize])
-            .collect();
         let outside = field.point_log_likelihood(field.max_distance, range_max) as f32;
-        let coarse_outside = fine.iter().copied().fold(outside, f32::max);
+        if self.levels.len() < coarse_levels + 1 {
+            self.levels.resize_with(coarse_levels + 1, Vec::new);
+        }
+        self.used = coarse_levels + 1;
+        let fine = &mut self.levels[0];
+        fine.clear();
+        fine.extend(
+            self.squared
+                .iter()
+                .map(|&d2| lut[(d2.min(last as f64)) as usize]),
+        );
+        self.outside = outside;
+        self.coarse_outside = fine.iter().copied().fold(outside, f32::max);
         let (w, h) = (bounds.width, bounds.height);
-        let mut levels = vec![fine];
         for level in 1..=coarse_levels {
             let half = 1usize << (level - 1);
-            let prev = &levels[level - 1];
+            let (done, rest) = self.levels.split_at_mut(level);
+            let prev = &done[level - 1];
             // A block starting past the right or top edge covers only
             // cells past the table.
-            let pad = outside;
-            let mut rows = vec![0.0f32; prev.len()];
+            let rows = &mut self.rows;
+            rows.clear();
+            rows.resize(prev.len(), 0.0);
             for j in 0..h {
                 for i in 0..w {
                     let right = if i + half < w {
                         prev[j * w + i + half]
                     } else {
-                        pad
+                        outside
                     };
                     rows[j * w + i] = prev[j * w + i].max(right);
                 }
             }
-            let mut next = vec![0.0f32; prev.len()];
+            let next = &mut rest[0];
+            next.clear();
+            next.resize(prev.len(), 0.0);
             for j in 0..h {
                 for i in 0..w {
                     let up = if j + half < h {
                         rows[(j + half) * w + i]
                     } else {
-                        pad
+                        outside
                     };
                     next[j * w + i] = rows[j * w + i].max(up);
                 }
             }
-            levels.push(next);
-        }
-        Self {
-            distance,
-            levels,
-            outside,
-            coarse_outside,
         }
     }
 
@@ -122,7 +171,7 @@ impl LookupMap {
 
     /// Number of coarse levels.
     pub fn coarse_levels(&self) -> usize {
-        self.levels.len() - 1
+        self.used - 1
     }
 }
 

@@ -298,6 +298,39 @@ pub fn prepare_for_scan(
     initial: &Se2,
     config: &MatchConfig,
 ) -> Result<LookupMap, LaserError> {
+    let (bounds, levels) = scan_window(grid, scan, initial, config)?;
+    Ok(LookupMap::build(
+        grid,
+        bounds,
+        &config.field,
+        scan.geometry.range_max,
+        levels,
+    ))
+}
+
+/// [`prepare_for_scan`] into `map`'s allocations (one map per worker,
+/// reused for every particle and scan).
+///
+/// Errors: as [`prepare_for_scan`]; `map` is unchanged on error.
+pub fn prepare_for_scan_into(
+    map: &mut LookupMap,
+    grid: &OccupancyGrid,
+    scan: &LaserScan,
+    initial: &Se2,
+    config: &MatchConfig,
+) -> Result<(), LaserError> {
+    let (bounds, levels) = scan_window(grid, scan, initial, config)?;
+    map.rebuild(grid, bounds, &config.field, scan.geometry.range_max, levels);
+    Ok(())
+}
+
+/// The cells and coarse levels a match of `scan` around `initial` needs.
+fn scan_window(
+    grid: &OccupancyGrid,
+    scan: &LaserScan,
+    initial: &Se2,
+    config: &MatchConfig,
+) -> Result<(CellBox, usize), LaserError> {
     let points = points_of(scan, config)?;
     check_pose(initial)?;
     let window = window_of(&points, grid.resolution(), config)?;
@@ -307,15 +340,10 @@ pub fn prepare_for_scan(
             "the match window exceeds 2^26 cells: lower max_point_range or the search window",
         ));
     }
-    Ok(LookupMap::build(
-        grid,
-        bounds,
-        &config.field,
-        scan.geometry.range_max,
-        config
-            .coarse_levels
-            .min(correlative::levels_for(window.cells)),
-    ))
+    let levels = config
+        .coarse_levels
+        .min(correlative::levels_for(window.cells));
+    Ok((bounds, levels))
 }
 
 /// Matches `scan` against `grid` around `initial`: [`prepare_for_scan`]
