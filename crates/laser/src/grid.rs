@@ -21,10 +21,15 @@ use std::sync::Arc;
 /// A cell index `(i, j)`: column along world x, row along world y.
 pub type Cell = (i32, i32);
 
-/// Accounted size of one entry of the tile tree (key, tile pointer, the
-/// tree node with its two child pointers, colour and reference counts), an
-/// upper bound used by [`OccupancyGrid::memory_bytes`].
+/// Accounted size of one entry of the tile tree, an upper bound: `rpds`
+/// holds the key and tile pointer in a shared entry (32 bytes with its
+/// reference counts) and a node with the entry pointer, colour and two
+/// child pointers (48 bytes with its reference counts).
 pub const TREE_ENTRY_BYTES: usize = 96;
+
+/// Accounted size of one tile: its cells and the two reference counts of
+/// its `Arc`.
+pub const TILE_BYTES: usize = std::mem::size_of::<Tile>() + 2 * std::mem::size_of::<usize>();
 
 /// A log-odds occupancy grid without bounds, stored as shared tiles.
 #[derive(Clone, Debug)]
@@ -119,15 +124,15 @@ impl OccupancyGrid {
         ))
     }
 
-    /// Bytes held by this grid: its tiles plus [`TREE_ENTRY_BYTES`] per
-    /// tree entry. See [`OccupancyGrid::shared_memory_bytes`] for a set of
+    /// Bytes held by this grid: [`TILE_BYTES`] per tile plus
+    /// [`TREE_ENTRY_BYTES`] per tree entry. See [`OccupancyGrid::shared_memory_bytes`] for a set of
     /// grids sharing tiles.
     pub fn memory_bytes(&self) -> usize {
         Self::shared_memory_bytes([self])
     }
 
-    /// Bytes held by a set of grids together: every distinct tile (by
-    /// pointer) once, plus [`TREE_ENTRY_BYTES`] per tree entry of every
+    /// Bytes held by a set of grids together: [`TILE_BYTES`] for every
+    /// distinct tile (by pointer) once, plus [`TREE_ENTRY_BYTES`] per tree entry of every
     /// grid (an upper bound: grids share tree nodes too).
     pub fn shared_memory_bytes<'a>(grids: impl IntoIterator<Item = &'a OccupancyGrid>) -> usize {
         let mut seen: HashSet<*const Tile> = HashSet::new();
@@ -138,7 +143,7 @@ impl OccupancyGrid {
                 seen.insert(Arc::as_ptr(tile));
             }
         }
-        seen.len() * std::mem::size_of::<Tile>() + entries * TREE_ENTRY_BYTES
+        seen.len() * TILE_BYTES + entries * TREE_ENTRY_BYTES
     }
 
     /// A dense copy of the log-odds of the cells of `bounds` (0 where no

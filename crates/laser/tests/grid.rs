@@ -4,7 +4,6 @@ use common::{Room, laser};
 use diptych_geometry::Se2;
 use diptych_laser::grid::probability;
 use diptych_laser::raycast::traverse;
-use diptych_laser::tile::Tile;
 use diptych_laser::{InverseSensorModel, LaserError, NoReturn, OccupancyGrid};
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -104,7 +103,7 @@ fn clones_updated_with_one_scan_share_every_untouched_tile() {
         model.integrate(g, &scan, &pose).unwrap();
         assert_eq!(g.tile_count(), base.tile_count());
     }
-    let tile = std::mem::size_of::<Tile>();
+    let tile = diptych_laser::grid::TILE_BYTES;
     let shared = OccupancyGrid::shared_memory_bytes(clones.iter().chain([&base]));
     assert_eq!(
         shared,
