@@ -150,7 +150,9 @@ impl LikelihoodField {
     }
 
     /// Log-likelihood of `scan` at `pose` against `grid`, on a distance map
-    /// of the window holding the scan's end points grown by `max_distance`.
+    /// of the window holding the scan's end points grown by `max_distance`
+    /// (prepared per call: to score many poses against one grid, build the
+    /// [`DistanceMap`] once and use [`LikelihoodField::log_likelihood`]).
     ///
     /// Errors: as [`LikelihoodField::log_likelihood`].
     pub fn log_likelihood_on_grid(
