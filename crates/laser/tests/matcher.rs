@@ -318,4 +318,6 @@ fn bad_match_input_is_a_typed_error() {
     let empty = OccupancyGrid::new(0.1).unwrap();
     let r = match_scan_to_map(&empty, &scan, &pose, &config).unwrap();
     assert!(r.covariance[(0, 0)] > 0.25 * config.search_xy.powi(2));
+    assert_eq!(r.correlative_pose, pose);
+    assert_eq!(r.pose, pose);
 }

@@ -300,7 +300,8 @@ fn candidate_pose(initial: &Se2, res: f64, window: &SearchWindow, m: i32, nx: i3
 }
 
 /// The best candidate of the window by scoring every fine candidate (the
-/// reference that [`search`] equals). Ties go to the smallest `(m, ny, nx)`.
+/// reference that [`search`] equals). Ties go to the candidate nearest the
+/// initial pose ([`tie_key`]).
 pub fn search_exhaustive(
     map: &LookupMap,
     points: &[Vector2<f64>],
@@ -317,7 +318,9 @@ pub fn search_exhaustive(
             for nx in -window.cells..=window.cells {
                 let s = score(&map.levels[0], &b, map.outside, cells, nx, ny);
                 evaluated += 1;
-                if s > best.0 {
+                if s > best.0
+                    || (s == best.0 && tie_key(m, nx, ny) < tie_key(best.1, best.2, best.3))
+                {
                     best = (s, m, nx, ny);
                 }
             }
@@ -335,6 +338,13 @@ pub fn search_exhaustive(
 pub fn levels_for(cells: i32) -> usize {
     let span = (2 * cells.max(0) + 1) as usize;
     (usize::BITS - (span - 1).leading_zeros()) as usize
+}
+
+/// The order among candidates of equal score: fewer angular steps from the
+/// initial pose, then fewer translation steps (`|nx| + |ny|`), then the
+/// smaller `(m, ny, nx)`; so a featureless map leaves the initial pose.
+fn tie_key(m: i32, nx: i32, ny: i32) -> (i32, i32, i32, i32, i32) {
+    (m.abs(), nx.abs() + ny.abs(), m, ny, nx)
 }
 
 /// A block of translations `[nx, nx + 2^level) x [ny, ny + 2^level)` at
@@ -360,12 +370,12 @@ impl PartialOrd for Node {
     }
 }
 impl Ord for Node {
-    /// Larger bound first, then finer level, then smaller `(m, ny, nx)`.
+    /// Larger bound first, then finer level, then smaller [`tie_key`].
     fn cmp(&self, other: &Self) -> Ordering {
         self.bound
             .total_cmp(&other.bound)
             .then(other.level.cmp(&self.level))
-            .then((other.m, other.ny, other.nx).cmp(&(self.m, self.ny, self.nx)))
+            .then(tie_key(other.m, other.nx, other.ny).cmp(&tie_key(self.m, self.nx, self.ny)))
     }
 }
 
@@ -429,8 +439,8 @@ pub fn search(
             break;
         }
         if node.level == 0 {
-            let better =
-                node.bound > best.0 || (node.m, node.ny, node.nx) < (best.1, best.3, best.2);
+            let better = node.bound > best.0
+                || tie_key(node.m, node.nx, node.ny) < tie_key(best.1, best.2, best.3);
             if better {
                 best = (node.bound, node.m, node.nx, node.ny);
             }
