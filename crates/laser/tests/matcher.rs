@@ -321,3 +321,36 @@ fn bad_match_input_is_a_typed_error() {
     assert_eq!(r.correlative_pose, pose);
     assert_eq!(r.pose, pose);
 }
+
+#[test]
+fn a_corridor_leaves_its_axis_uncertain() {
+    // Walls through cell centres: a wall on a cell boundary is drawn as a
+    // ragged mix of two rows, whose texture would pin the axis.
+    let room = Room::new(
+        &[(0.0, -1.975), (60.0, -1.975), (60.0, 2.025), (0.0, 2.025)],
+        &[],
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut geometry = laser();
+    geometry.range_max = 6.0;
+    let mut grid = OccupancyGrid::new(0.05).unwrap();
+    for k in 0..30 {
+        let pose = Se2::new(15.0 + k as f64, 0.0, 0.0);
+        let scan = room.scan(&pose, &geometry, 0.01, &mut rng);
+        InverseSensorModel::default()
+            .integrate(&mut grid, &scan, &pose)
+            .unwrap();
+    }
+    let truth = Se2::new(30.2, 0.3, 0.05);
+    let scan = room.scan(&truth, &geometry, 0.02, &mut rng);
+    let initial = truth.compose(&Se2::new(0.1, -0.1, 0.03));
+    let result = match_scan_to_map(&grid, &scan, &initial, &MatchConfig::default()).unwrap();
+    let e = truth.local(&result.pose);
+    // Across the corridor and in heading the walls pin the pose ...
+    assert!(e.y.abs() < 0.01 && e.z.abs() < 0.005, "error {e:?}");
+    // ... along it nothing does: the variance there is the window prior's
+    // order, far above the constrained ones.
+    let c = result.covariance;
+    assert!(c[(0, 0)] > 100.0 * c[(1, 1)], "{c}");
+    assert!(c[(0, 0)].sqrt() > 0.1, "{c}");
+}
