@@ -11,7 +11,7 @@
 //! nothing ([`NoReturn`]).
 
 use crate::error::LaserError;
-use crate::grid::{Cell, OccupancyGrid};
+use crate::grid::{Cell, OccupancyGrid, log_odds};
 use crate::raycast::traverse;
 use crate::tile::{TILE_CELLS, TileKey, split};
 use diptych_core::LaserScan;
@@ -53,8 +53,8 @@ impl Default for InverseSensorModel {
     /// used, no-return beams ignored.
     fn default() -> Self {
         Self {
-            l_occ: (0.7f32 / 0.3).ln(),
-            l_free: (0.4f32 / 0.6).ln(),
+            l_occ: log_odds(0.7) as f32,
+            l_free: log_odds(0.4) as f32,
             l_min: -5.0,
             l_max: 5.0,
             usable_range: None,
@@ -63,44 +63,50 @@ impl Default for InverseSensorModel {
     }
 }
 
-/// Per-scan marks of one tile: 0 untouched, [`FREE`] or [`OCCUPIED`].
-type Marks = Box<[u8; TILE_CELLS]>;
+/// The longest beam integrated, in cells (beyond it a scan is refused
+/// rather than walked for minutes).
+pub const MAX_RAY_CELLS: f64 = (1u32 << 20) as f64;
+
+/// Per-scan mark of a cell: untouched, [`FREE`] or [`OCCUPIED`].
 const FREE: u8 = 1;
 const OCCUPIED: u8 = 2;
 
-/// The tiles touched by one scan and their marks, with the last tile cached
+/// The tiles touched by one scan and their cells' marks (`TILE_CELLS`
+/// marks per tile, in `keys` order), with the last tile cached
 /// (consecutive cells of a ray are mostly in one tile).
 struct ScanMarks {
-    tiles: Vec<(TileKey, Marks)>,
+    keys: Vec<TileKey>,
+    marks: Vec<u8>,
     index: HashMap<TileKey, usize>,
-    last: Option<(TileKey, usize)>,
+    last: (TileKey, usize),
 }
 
 impl ScanMarks {
     fn new() -> Self {
         Self {
-            tiles: Vec::new(),
+            keys: Vec::new(),
+            marks: Vec::new(),
             index: HashMap::new(),
-            last: None,
+            last: ((i32::MIN, i32::MIN), usize::MAX),
         }
     }
 
+    #[inline]
     fn mark(&mut self, cell: Cell, value: u8) {
         let (key, local) = split(cell.0, cell.1);
-        let slot = match self.last {
-            Some((k, s)) if k == key => s,
-            _ => {
-                let next = self.tiles.len();
-                let s = *self.index.entry(key).or_insert(next);
-                if s == next {
-                    self.tiles.push((key, Box::new([0; TILE_CELLS])));
-                }
-                self.last = Some((key, s));
-                s
+        if key != self.last.0 {
+            let next = self.keys.len();
+            let slot = *self.index.entry(key).or_insert(next);
+            if slot == next {
+                self.keys.push(key);
+                self.marks.resize(self.marks.len() + TILE_CELLS, 0);
             }
-        };
-        let m = &mut self.tiles[slot].1[local];
-        *m = (*m).max(value);
+            self.last = (key, slot * TILE_CELLS);
+        }
+        let m = &mut self.marks[self.last.1 + local];
+        if *m < value {
+            *m = value;
+        }
     }
 }
 
@@ -143,9 +149,11 @@ impl InverseSensorModel {
         Ok(())
     }
 
-    /// Integrates `scan`, taken at `pose` (`world_from_body`), into `grid`.
+    /// Integrates `scan`, taken at `pose` (`world_from_body`), into `grid`;
+    /// on error the grid is unchanged.
     ///
-    /// Errors: an invalid model or scan, a non-finite pose.
+    /// Errors: an invalid model or scan, a beam longer than
+    /// [`MAX_RAY_CELLS`], a non-finite pose.
     pub fn integrate(
         &self,
         grid: &mut OccupancyGrid,
@@ -171,20 +179,23 @@ impl InverseSensorModel {
                 (false, _, NoReturn::ClearUpTo(d)) => (d, false),
                 (false, _, NoReturn::Ignore) => continue,
             };
+            if length / res > MAX_RAY_CELLS {
+                return Err(LaserError::InvalidScan(
+                    "a beam is longer than 2^20 cells: the range limits do not fit the resolution",
+                ));
+            }
             let a = scan.geometry.angle(k);
             let end = sensor.act(&Vector2::new(length * a.cos(), length * a.sin()));
             let last = traverse(&origin, &end, res, |c| marks.mark(c, FREE));
             marks.mark(last, if hit { OCCUPIED } else { FREE });
         }
-        for (key, tile_marks) in &marks.tiles {
+        // Indexed by mark; written branch-free so the loop vectorises.
+        let delta = [0.0, self.l_free, self.l_occ, 0.0];
+        for (key, tile_marks) in marks.keys.iter().zip(marks.marks.chunks_exact(TILE_CELLS)) {
             let tile = grid.tile_mut(*key);
-            for (cell, &m) in tile.cells.iter_mut().zip(tile_marks.iter()) {
-                let delta = match m {
-                    OCCUPIED => self.l_occ,
-                    FREE => self.l_free,
-                    _ => continue,
-                };
-                *cell = (*cell + delta).clamp(self.l_min, self.l_max);
+            for (cell, &m) in tile.cells.iter_mut().zip(tile_marks) {
+                let updated = (*cell + delta[usize::from(m & 3)]).clamp(self.l_min, self.l_max);
+                *cell = if m == 0 { *cell } else { updated };
             }
         }
         Ok(())

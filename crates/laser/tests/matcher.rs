@@ -7,8 +7,8 @@ use diptych_laser::likelihood::strided_points_in_body;
 use diptych_laser::matcher::correlative::{SearchWindow, search, search_exhaustive};
 use diptych_laser::matcher::refine::point_residual;
 use diptych_laser::{
-    InverseSensorModel, LaserError, LookupMap, MatchConfig, OccupancyGrid, match_scan_to_map,
-    match_scan_to_scan,
+    InverseSensorModel, LaserError, LookupMap, MatchConfig, OccupancyGrid, match_scan_to_lookup,
+    match_scan_to_map, match_scan_to_scan, prepare_for_scan, prepare_for_scan_into,
 };
 use nalgebra::{SVector, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -63,7 +63,7 @@ fn branch_and_bound_equals_the_exhaustive_search() {
         for _ in 0..5 {
             let truth = random_pose(&mut rng);
             let scan = room.scan(&truth, &laser(), 0.02, &mut rng);
-            let points = strided_points_in_body(&scan, 3);
+            let points = strided_points_in_body(&scan, 3, f64::INFINITY);
             let initial = truth.compose(&Se2::new(
                 rng.random_range(-0.15..0.15),
                 rng.random_range(-0.15..0.15),
@@ -123,25 +123,73 @@ fn residual_jacobian_matches_numerical_differentiation() {
 fn scan_to_map_recovers_known_offsets() {
     let (room, grid) = office_map(0.05, 5);
     let mut rng = ChaCha8Rng::seed_from_u64(6);
-    let config = MatchConfig::default();
+    // Offsets up to 0.3 m per body axis reach 0.3 * sqrt(2) m along a
+    // world axis: a 0.45 m window holds them.
+    let config = MatchConfig {
+        search_xy: 0.45,
+        search_theta: 0.25,
+        ..MatchConfig::default()
+    };
+    let bounds = grid.known_box().unwrap().grown(30);
+    let everything = LookupMap::build(&grid, bounds, &config.field, laser().range_max, 5);
+    let mut reused = LookupMap::build(&grid, bounds.grown(5), &config.field, 20.0, 8);
     let (mut worst_t, mut worst_r) = (0.0f64, 0.0f64);
+    let (mut refined_sum, mut correlative_sum) = (0.0, 0.0);
     for _ in 0..40 {
         let truth = random_pose(&mut rng);
         let scan = room.scan(&truth, &laser(), 0.02, &mut rng);
         let offset = Se2::new(
-            rng.random_range(-0.25..0.25),
-            rng.random_range(-0.25..0.25),
+            rng.random_range(-0.3..0.3),
+            rng.random_range(-0.3..0.3),
             rng.random_range(-0.2..0.2),
         );
         let initial = truth.compose(&offset);
         let result = match_scan_to_map(&grid, &scan, &initial, &config).unwrap();
+        // The window prepared for the scan holds everything the search
+        // reaches: the same answer as on the whole map.
+        let whole = match_scan_to_lookup(&everything, &scan, &initial, &config).unwrap();
+        let prepared = prepare_for_scan(&grid, &scan, &initial, &config).unwrap();
+        assert_eq!(
+            match_scan_to_lookup(&prepared, &scan, &initial, &config).unwrap(),
+            result
+        );
+        // A map rebuilt in place (after holding another window, with more
+        // levels) answers as a fresh one.
+        prepare_for_scan_into(&mut reused, &grid, &scan, &initial, &config).unwrap();
+        assert_eq!(
+            match_scan_to_lookup(&reused, &scan, &initial, &config).unwrap(),
+            result
+        );
+        assert_eq!(result.correlative_pose, whole.correlative_pose);
+        assert_eq!(result.correlative_score, whole.correlative_score);
+        assert!(result.pose.approx_eq(&whole.pose, 1e-9));
+        // The search's score is the likelihood field model at cell
+        // resolution (one model, two uses).
+        let model = config
+            .field
+            .log_likelihood(&everything.distance, &scan, &result.correlative_pose)
+            .unwrap();
+        assert!(
+            (model - result.correlative_score).abs() < 1e-3 * model.abs(),
+            "{model} vs {}",
+            result.correlative_score
+        );
         let e = truth.local(&result.pose);
         worst_t = worst_t.max(e.fixed_rows::<2>(0).norm());
         worst_r = worst_r.max(e.z.abs());
+        refined_sum += e.fixed_rows::<2>(0).norm();
+        correlative_sum += truth
+            .local(&result.correlative_pose)
+            .fixed_rows::<2>(0)
+            .norm();
     }
-    println!("worst translation {worst_t} m, rotation {worst_r} rad");
     assert!(worst_t < 0.02, "translation error {worst_t} m");
     assert!(worst_r < 0.005, "rotation error {worst_r} rad");
+    // Refinement goes below the cell size of the correlative search.
+    assert!(
+        refined_sum < 0.6 * correlative_sum,
+        "refined {refined_sum}, correlative {correlative_sum}"
+    );
 }
 
 #[test]
@@ -226,9 +274,83 @@ fn bad_match_input_is_a_typed_error() {
         match_scan_to_map(&grid, &silent, &pose, &config),
         Err(LaserError::InvalidScan(_))
     ));
+    let near_only = MatchConfig {
+        max_point_range: Some(0.05),
+        ..config
+    };
+    assert!(matches!(
+        match_scan_to_map(&grid, &scan, &pose, &near_only),
+        Err(LaserError::InvalidScan(_))
+    ));
+    let negative = MatchConfig {
+        max_point_range: Some(-1.0),
+        ..config
+    };
+    assert!(matches!(
+        match_scan_to_map(&grid, &scan, &pose, &negative),
+        Err(LaserError::InvalidConfig(_))
+    ));
+    let within = MatchConfig {
+        max_point_range: Some(3.0),
+        ..config
+    };
+    let r = match_scan_to_map(&grid, &scan, &pose, &within).unwrap();
+    assert!(r.points < scan.points_in_body().len());
+    // A return a kilometre away: Olson's step would rotate too many points,
+    // and with a set step the window to prepare is too large.
+    let mut far = scan.clone();
+    far.geometry.range_max = 1e9;
+    far.ranges[0] = 1e6;
+    assert!(matches!(
+        match_scan_to_map(&grid, &far, &pose, &config),
+        Err(LaserError::InvalidConfig(_))
+    ));
+    let stepped = MatchConfig {
+        angular_step: Some(0.01),
+        ..config
+    };
+    assert!(matches!(
+        match_scan_to_map(&grid, &far, &pose, &stepped),
+        Err(LaserError::InvalidScan(_))
+    ));
     // An empty map: the answer is the initial pose's neighbourhood, with a
     // covariance no smaller than the search window's prior.
     let empty = OccupancyGrid::new(0.1).unwrap();
     let r = match_scan_to_map(&empty, &scan, &pose, &config).unwrap();
     assert!(r.covariance[(0, 0)] > 0.25 * config.search_xy.powi(2));
+    assert_eq!(r.correlative_pose, pose);
+    assert_eq!(r.pose, pose);
+}
+
+#[test]
+fn a_corridor_leaves_its_axis_uncertain() {
+    // Walls through cell centres: a wall on a cell boundary is drawn as a
+    // ragged mix of two rows, whose texture would pin the axis.
+    let room = Room::new(
+        &[(0.0, -1.975), (60.0, -1.975), (60.0, 2.025), (0.0, 2.025)],
+        &[],
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut geometry = laser();
+    geometry.range_max = 6.0;
+    let mut grid = OccupancyGrid::new(0.05).unwrap();
+    for k in 0..30 {
+        let pose = Se2::new(15.0 + k as f64, 0.0, 0.0);
+        let scan = room.scan(&pose, &geometry, 0.01, &mut rng);
+        InverseSensorModel::default()
+            .integrate(&mut grid, &scan, &pose)
+            .unwrap();
+    }
+    let truth = Se2::new(30.2, 0.3, 0.05);
+    let scan = room.scan(&truth, &geometry, 0.02, &mut rng);
+    let initial = truth.compose(&Se2::new(0.1, -0.1, 0.03));
+    let result = match_scan_to_map(&grid, &scan, &initial, &MatchConfig::default()).unwrap();
+    let e = truth.local(&result.pose);
+    // Across the corridor and in heading the walls pin the pose ...
+    assert!(e.y.abs() < 0.01 && e.z.abs() < 0.005, "error {e:?}");
+    // ... along it nothing does: the variance there is the window prior's
+    // order, far above the constrained ones.
+    let c = result.covariance;
+    assert!(c[(0, 0)] > 100.0 * c[(1, 1)], "{c}");
+    assert!(c[(0, 0)].sqrt() > 0.1, "{c}");
 }

@@ -16,7 +16,7 @@
 use crate::distance::{DistanceMap, squared_cells};
 use crate::grid::OccupancyGrid;
 use crate::likelihood::LikelihoodField;
-use crate::window::CellBox;
+use crate::window::{CellBox, CellWindow};
 use diptych_geometry::{Se2, So2};
 use nalgebra::Vector2;
 use std::cmp::Ordering;
@@ -25,18 +25,25 @@ use std::collections::BinaryHeap;
 /// A grid prepared for matching: its distance map, the fine table of
 /// per-point log-likelihoods (the likelihood field at cell resolution) and
 /// the coarse upper-bound tables. Build once per map and reuse it for every
-/// scan matched against that map.
+/// scan matched against that map; [`LookupMap::rebuild`] prepares another
+/// window in the same allocations (the per-particle use).
 #[derive(Clone, Debug)]
 pub struct LookupMap {
     /// Distances to the nearest obstacle, for refinement.
     pub distance: DistanceMap,
     /// `levels[h]`: the block maximum over `2^h` cells; `levels[0]` fine.
     levels: Vec<Vec<f32>>,
+    /// Levels in use (`levels` may hold more allocations).
+    used: usize,
     /// Fine value of a cell past the table (the distance cap's).
     outside: f32,
     /// Coarse value past the table: the largest fine value (a block
     /// starting outside may reach inside).
     coarse_outside: f32,
+    /// Reused buffers: the grid's log-odds, squared distances, a pass.
+    snapshot: CellWindow<f32>,
+    squared: Vec<f64>,
+    rows: Vec<f32>,
 }
 
 impl LookupMap {
@@ -52,10 +59,48 @@ impl LookupMap {
         range_max: f64,
         coarse_levels: usize,
     ) -> Self {
-        let window = grid.snapshot(bounds);
-        let squared = squared_cells(&window, field.occupied_above);
-        let distance = DistanceMap::from_squared(&window, &squared, field.max_distance);
+        let empty = CellBox {
+            i0: 0,
+            j0: 0,
+            width: 0,
+            height: 0,
+        };
+        let mut map = Self {
+            distance: DistanceMap {
+                distances: CellWindow::filled(empty, grid.resolution(), 0.0),
+                max_distance: field.max_distance,
+            },
+            levels: Vec::new(),
+            used: 0,
+            outside: 0.0,
+            coarse_outside: 0.0,
+            snapshot: CellWindow::filled(empty, grid.resolution(), 0.0),
+            squared: Vec::new(),
+            rows: Vec::new(),
+        };
+        map.rebuild(grid, bounds, field, range_max, coarse_levels);
+        map
+    }
+
+    /// [`LookupMap::build`] into this map's allocations.
+    pub fn rebuild(
+        &mut self,
+        grid: &OccupancyGrid,
+        bounds: CellBox,
+        field: &LikelihoodField,
+        range_max: f64,
+        coarse_levels: usize,
+    ) {
         let res = grid.resolution();
+        grid.snapshot_into(bounds, &mut self.snapshot);
+        squared_cells(
+            &self.snapshot,
+            field.occupied_above,
+            field.max_distance / res,
+            &mut self.squared,
+        );
+        self.distance
+            .refill(&self.snapshot, &self.squared, field.max_distance);
         let cap_cells = (field.max_distance / res).ceil() as usize;
         let last = cap_cells * cap_cells + 1;
         let lut: Vec<f32> = (0..=last)
@@ -64,49 +109,53 @@ impl LookupMap {
                 field.point_log_likelihood(d, range_max) as f32
             })
             .collect();
-        let fine: Vec<f32> = squared
-            .iter()
-            .map(|&d2| lut[(d2.min(last as f64)) as usize])
-            .collect();
         let outside = field.point_log_likelihood(field.max_distance, range_max) as f32;
-        let coarse_outside = fine.iter().copied().fold(outside, f32::max);
+        if self.levels.len() < coarse_levels + 1 {
+            self.levels.resize_with(coarse_levels + 1, Vec::new);
+        }
+        self.used = coarse_levels + 1;
+        let fine = &mut self.levels[0];
+        fine.clear();
+        fine.extend(
+            self.squared
+                .iter()
+                .map(|&d2| lut[(d2.min(last as f64)) as usize]),
+        );
+        self.outside = outside;
+        self.coarse_outside = fine.iter().copied().fold(outside, f32::max);
         let (w, h) = (bounds.width, bounds.height);
-        let mut levels = vec![fine];
         for level in 1..=coarse_levels {
             let half = 1usize << (level - 1);
-            let prev = &levels[level - 1];
+            let (done, rest) = self.levels.split_at_mut(level);
+            let prev = &done[level - 1];
             // A block starting past the right or top edge covers only
             // cells past the table.
-            let pad = outside;
-            let mut rows = vec![0.0f32; prev.len()];
+            let rows = &mut self.rows;
+            rows.clear();
+            rows.resize(prev.len(), 0.0);
             for j in 0..h {
                 for i in 0..w {
                     let right = if i + half < w {
                         prev[j * w + i + half]
                     } else {
-                        pad
+                        outside
                     };
                     rows[j * w + i] = prev[j * w + i].max(right);
                 }
             }
-            let mut next = vec![0.0f32; prev.len()];
+            let next = &mut rest[0];
+            next.clear();
+            next.resize(prev.len(), 0.0);
             for j in 0..h {
                 for i in 0..w {
                     let up = if j + half < h {
                         rows[(j + half) * w + i]
                     } else {
-                        pad
+                        outside
                     };
                     next[j * w + i] = rows[j * w + i].max(up);
                 }
             }
-            levels.push(next);
-        }
-        Self {
-            distance,
-            levels,
-            outside,
-            coarse_outside,
         }
     }
 
@@ -122,7 +171,7 @@ impl LookupMap {
 
     /// Number of coarse levels.
     pub fn coarse_levels(&self) -> usize {
-        self.levels.len() - 1
+        self.used - 1
     }
 }
 
@@ -146,6 +195,14 @@ pub struct Candidate {
     pub score: f64,
     /// Table sums computed (fine candidates and coarse blocks).
     pub evaluated: usize,
+}
+
+/// `floor(x)` as an integer without a libm call (the hot loop of the
+/// search); saturates like `as` outside the `i32` range.
+#[inline]
+fn floor_i32(x: f64) -> i32 {
+    let t = x as i32;
+    t - i32::from(x < f64::from(t))
 }
 
 /// The points' cells (relative to the table's corner) under one angle: flat
@@ -172,10 +229,7 @@ fn rotated_cells(
                 .iter()
                 .map(|p| {
                     let q = rot.rotate(p) + initial.translation;
-                    (
-                        (q.x / res).floor() as i32 - b.i0,
-                        (q.y / res).floor() as i32 - b.j0,
-                    )
+                    (floor_i32(q.x / res) - b.i0, floor_i32(q.y / res) - b.j0)
                 })
                 .collect();
             let lo = cells
@@ -246,7 +300,8 @@ fn candidate_pose(initial: &Se2, res: f64, window: &SearchWindow, m: i32, nx: i3
 }
 
 /// The best candidate of the window by scoring every fine candidate (the
-/// reference that [`search`] equals). Ties go to the smallest `(m, ny, nx)`.
+/// reference that [`search`] equals). Ties go to the candidate nearest the
+/// initial pose ([`tie_key`]).
 pub fn search_exhaustive(
     map: &LookupMap,
     points: &[Vector2<f64>],
@@ -263,7 +318,9 @@ pub fn search_exhaustive(
             for nx in -window.cells..=window.cells {
                 let s = score(&map.levels[0], &b, map.outside, cells, nx, ny);
                 evaluated += 1;
-                if s > best.0 {
+                if s > best.0
+                    || (s == best.0 && tie_key(m, nx, ny) < tie_key(best.1, best.2, best.3))
+                {
                     best = (s, m, nx, ny);
                 }
             }
@@ -274,6 +331,20 @@ pub fn search_exhaustive(
         score: best.0,
         evaluated,
     }
+}
+
+/// The coarse levels whose blocks span a window of `2 * cells + 1`
+/// translations per axis: `ceil(log2(2 * cells + 1))`.
+pub fn levels_for(cells: i32) -> usize {
+    let span = (2 * cells.max(0) + 1) as usize;
+    (usize::BITS - (span - 1).leading_zeros()) as usize
+}
+
+/// The order among candidates of equal score: fewer angular steps from the
+/// initial pose, then fewer translation steps (`|nx| + |ny|`), then the
+/// smaller `(m, ny, nx)`; so a featureless map leaves the initial pose.
+fn tie_key(m: i32, nx: i32, ny: i32) -> (i32, i32, i32, i32, i32) {
+    (m.abs(), nx.abs() + ny.abs(), m, ny, nx)
 }
 
 /// A block of translations `[nx, nx + 2^level) x [ny, ny + 2^level)` at
@@ -299,12 +370,12 @@ impl PartialOrd for Node {
     }
 }
 impl Ord for Node {
-    /// Larger bound first, then finer level, then smaller `(m, ny, nx)`.
+    /// Larger bound first, then finer level, then smaller [`tie_key`].
     fn cmp(&self, other: &Self) -> Ordering {
         self.bound
             .total_cmp(&other.bound)
             .then(other.level.cmp(&self.level))
-            .then((other.m, other.ny, other.nx).cmp(&(self.m, self.ny, self.nx)))
+            .then(tie_key(other.m, other.nx, other.ny).cmp(&tie_key(self.m, self.nx, self.ny)))
     }
 }
 
@@ -321,9 +392,7 @@ pub fn search(
     let rotated = rotated_cells(map, points, initial, window);
     let b = map.bounds();
     let n = window.cells;
-    let span = (2 * n + 1) as usize;
-    let top = (usize::BITS - (span - 1).leading_zeros()) as usize;
-    let top = top.min(map.coarse_levels());
+    let top = levels_for(n).min(map.coarse_levels());
     let table = |level: usize| {
         let outside = if level == 0 {
             map.outside
@@ -370,8 +439,8 @@ pub fn search(
             break;
         }
         if node.level == 0 {
-            let better =
-                node.bound > best.0 || (node.m, node.ny, node.nx) < (best.1, best.3, best.2);
+            let better = node.bound > best.0
+                || tie_key(node.m, node.nx, node.ny) < tie_key(best.1, best.2, best.3);
             if better {
                 best = (node.bound, node.m, node.nx, node.ny);
             }
@@ -401,5 +470,28 @@ pub fn search(
         pose: candidate_pose(initial, map.resolution(), window, best.1, best.2, best.3),
         score: best.0,
         evaluated,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::floor_i32;
+
+    #[test]
+    fn integer_floor_matches_floor() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1e-12,
+            0.0,
+            1e-12,
+            0.999,
+            1.0,
+            3.7,
+            -1e6 - 0.5,
+            1e9,
+        ] {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
     }
 }
