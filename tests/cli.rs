@@ -485,3 +485,37 @@ fn certify_offers_no_sdp_method_without_the_feature() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--method"));
 }
+
+#[test]
+fn relations_scores_a_tum_trajectory_and_names_bad_input() {
+    // Poses at t = 0, 1, 2 along x; relations 1.1 m (0.1 m off) and, at
+    // the interpolated times 0.5 and 1.5, 0.7 m (0.3 m off).
+    let trajectory = scratch("relations.tum");
+    std::fs::write(
+        &trajectory,
+        "0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n2 2 0 0 0 0 0 1\n",
+    )
+    .expect("write");
+    let relations = scratch("t.relations");
+    std::fs::write(
+        &relations,
+        "# timestamp1 timestamp2 x y z roll pitch yaw\n0 1 1.1 0 0 0 0 0\n0.5 1.5 0.7 0 0 0 0 0\n",
+    )
+    .expect("write");
+    let (t, r) = (
+        trajectory.to_str().expect("utf-8"),
+        relations.to_str().expect("utf-8"),
+    );
+    let v = json(&["relations", t, r, "--json"]);
+    assert_eq!(v["count"], 2);
+    assert_eq!(v["clamped_lookups"], 0);
+    let mean = v["abs_translation_m"]["mean"].as_f64().expect("mean");
+    let std = v["abs_translation_m"]["std"].as_f64().expect("std");
+    assert!((mean - 0.2).abs() < 1e-9, "{mean}");
+    assert!((std - 0.02f64.sqrt()).abs() < 1e-9, "{std}");
+    std::fs::write(&relations, "0 1 1.1 0 0 0 0\n").expect("write");
+    let out = diptych(&["relations", t, r]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("t.relations:1:"), "{stderr}");
+}

@@ -81,7 +81,8 @@ pub enum Command {
         /// The trajectory: a TUM file, or a CARMEN log whose scan poses hold
         /// it (a corrected log; gzip or plain).
         trajectory: PathBuf,
-        /// The relations file (`t1 t2 x y z roll pitch yaw` a line).
+        /// The relations file (`t1 t2 x y z roll pitch yaw` a line), or the
+        /// name of an embedded laser log (`intel`) for its relations.
         relations: PathBuf,
         /// Print one JSON object on stdout.
         #[arg(long)]

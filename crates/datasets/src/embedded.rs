@@ -4,7 +4,9 @@
 //! [`list`] names every embedded dataset. Pose graphs ([`EmbeddedKind::Graph`])
 //! come with their text and format from [`graph`] and are read by
 //! [`read`]; raw streams ([`EmbeddedKind::Stream`]) are listed in
-//! [`STREAMS`] and read by the stream readers of this crate.
+//! [`STREAMS`] and read by the stream readers of this crate; laser logs
+//! with their relations ([`EmbeddedKind::LaserLog`]) come from
+//! [`laser_log`] and [`read_laser_log`], a registry of their own.
 
 use crate::error::DatasetError;
 use crate::format::{Format, ReadOptions, Warning, read_graph_str};
@@ -20,6 +22,10 @@ pub enum EmbeddedKind {
     Graph,
     /// A raw sensor stream (controls and observations).
     Stream,
+    /// A laser log with its relations (see [`laser_log`]); its names are a
+    /// registry of their own (`intel` the laser log is not `intel` the pose
+    /// graph).
+    LaserLog,
 }
 
 /// Name and description of an embedded dataset.
@@ -153,15 +159,78 @@ pub const STREAMS: &[EmbeddedInfo] = &[
     },
 ];
 
+/// An embedded laser log: a CARMEN log (gzip-compressed) and the
+/// Kümmerle et al. relations file that scores a trajectory on it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EmbeddedLaserLog {
+    /// Its name in the laser-log registry.
+    pub name: &'static str,
+    /// The log's file name (used in error messages).
+    pub file: &'static str,
+    /// The log's bytes, as [`crate::carmen::read_carmen`] reads them.
+    pub bytes: &'static [u8],
+    /// The relations file's name (used in error messages).
+    pub relations_file: &'static str,
+    /// The relations file's text.
+    pub relations: &'static str,
+}
+
+const LASER_LOGS: &[(EmbeddedInfo, EmbeddedLaserLog)] = &[(
+    EmbeddedInfo {
+        name: "intel",
+        description: "Intel Research Lab laser log (Hähnel), CARMEN rebuilt from a ROS bag: \
+                      13631 scans of 180 beams, 26915 ODOM, 2691 s, with Kümmerle et al.'s 2984 relations",
+        kind: EmbeddedKind::LaserLog,
+    },
+    EmbeddedLaserLog {
+        name: "intel",
+        file: "intel.from-bag.clf.gz",
+        bytes: include_bytes!("../data/laser/intel.from-bag.clf.gz"),
+        relations_file: "intel.relations",
+        relations: include_str!("../data/laser/intel.relations"),
+    },
+)];
+
+/// The embedded laser log called `name`, if there is one.
+pub fn laser_log(name: &str) -> Option<EmbeddedLaserLog> {
+    LASER_LOGS
+        .iter()
+        .find(|(info, _)| info.name == name)
+        .map(|(_, log)| *log)
+}
+
+/// Reads the embedded laser log called `name` (default reader options)
+/// and its relations.
+pub fn read_laser_log(
+    name: &str,
+) -> Result<(crate::carmen::CarmenLog, Vec<crate::relations::Relation>), DatasetError> {
+    let log = laser_log(name).ok_or_else(|| {
+        let names: Vec<&str> = LASER_LOGS.iter().map(|(info, _)| info.name).collect();
+        DatasetError::Unrecognised(format!(
+            "no embedded laser log `{name}`; known: {}",
+            names.join(", ")
+        ))
+    })?;
+    let carmen = crate::carmen::read_carmen(
+        log.bytes,
+        std::path::Path::new(log.file),
+        &crate::carmen::CarmenReadOptions::default(),
+    )?;
+    let relations =
+        crate::relations::read_relations(log.relations, std::path::Path::new(log.relations_file))?;
+    Ok((carmen, relations))
+}
+
 static LIST: LazyLock<Vec<EmbeddedInfo>> = LazyLock::new(|| {
     GRAPHS
         .iter()
         .map(|g| g.info)
         .chain(STREAMS.iter().copied())
+        .chain(LASER_LOGS.iter().map(|(info, _)| *info))
         .collect()
 });
 
-/// Every embedded dataset, graphs first.
+/// Every embedded dataset: graphs, streams, then laser logs.
 pub fn list() -> &'static [EmbeddedInfo] {
     &LIST
 }

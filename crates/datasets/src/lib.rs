@@ -3,11 +3,11 @@
 //! seeded simulator and the embedded datasets.
 //!
 //! The embedded datasets (16 MB of text: the standard pose graphs, Victoria
-//! Park and MRCLAM dataset 7) compile only with the cargo feature
-//! `embedded`, which the `diptych` facade, the CLI and the comparison runner
-//! turn on. Without it the [`embedded`] and [`stream_embedded`] modules do
-//! not exist and [`source::open`] knows files, directories and simulated
-//! worlds only.
+//! Park and MRCLAM dataset 7; and the 3.5 MB Intel laser log with its
+//! relations) compile only with the cargo feature `embedded`, which the
+//! `diptych` facade, the CLI and the comparison runner turn on. Without it
+//! the [`embedded`] and [`stream_embedded`] modules do not exist and
+//! [`source::open`] knows files, directories and simulated worlds only.
 //!
 //! Conventions: poses are `world_from_body`; an edge `i -> j` measures
 //! `T_i^-1 T_j`; information matrices are stored in the tangent order of the

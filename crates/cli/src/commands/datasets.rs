@@ -3,6 +3,7 @@
 use crate::CliError;
 use crate::output::print_json;
 use diptych_datasets::embedded::{self, EmbeddedKind};
+use diptych_datasets::laser_simulator::LASER_WORLDS;
 use diptych_datasets::simulator::SIM_WORLDS;
 use serde::Serialize;
 
@@ -21,15 +22,21 @@ fn entries() -> Vec<Entry> {
             kind: match info.kind {
                 EmbeddedKind::Graph => "pose graph",
                 EmbeddedKind::Stream => "step stream",
+                EmbeddedKind::LaserLog => "laser log",
             },
             description: info.description.to_string(),
         })
         .collect();
-    list.extend(SIM_WORLDS.iter().map(|(name, description)| Entry {
-        name: format!("sim:{name}"),
-        kind: "simulated stream",
-        description: (*description).to_string(),
-    }));
+    list.extend(
+        SIM_WORLDS
+            .iter()
+            .chain(LASER_WORLDS.iter())
+            .map(|(name, description)| Entry {
+                name: format!("sim:{name}"),
+                kind: "simulated stream",
+                description: (*description).to_string(),
+            }),
+    );
     list
 }
 

@@ -3,7 +3,10 @@
 
 use crate::CliError;
 use crate::output::print_json;
-use diptych_datasets::relations::{read_planar_trajectory_file, read_relations_file};
+use diptych_datasets::embedded;
+use diptych_datasets::relations::{
+    read_planar_trajectory_file, read_relations, read_relations_file,
+};
 use diptych_eval::relations::{RelationsScore, relations_score};
 use serde::Serialize;
 use std::path::Path;
@@ -21,7 +24,12 @@ pub fn run(trajectory: &Path, relations: &Path, json: bool) -> Result<(), CliErr
     let mut poses = read_planar_trajectory_file(trajectory)?;
     // A trajectory file need not be in time order; the metric needs it.
     poses.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let relation_list = read_relations_file(relations)?;
+    let relation_list = match relations.to_str().and_then(embedded::laser_log) {
+        Some(log) if !relations.exists() => {
+            read_relations(log.relations, Path::new(log.relations_file))?
+        }
+        _ => read_relations_file(relations)?,
+    };
     let (times, trajectory_poses): (Vec<f64>, Vec<_>) = poses.iter().copied().unzip();
     let score = relations_score(&times, &trajectory_poses, &relation_list)
         .map_err(|e| CliError::msg(format!("{}: {e}", trajectory.display())))?;
