@@ -665,14 +665,10 @@ impl CarmenLog {
                     .iter()
                     .map(|o| (o.ipc_timestamp, o.pose))
                     .collect();
-                let (first, last) = (samples[0], samples[samples.len() - 1]);
                 Ok(self
                     .scans
                     .iter()
-                    .map(|s| {
-                        let t = s.ipc_timestamp.clamp(first.0, last.0);
-                        interpolate_pose(&samples, t).unwrap_or(last.1)
-                    })
+                    .map(|s| odometry_at(&samples, s.ipc_timestamp))
                     .collect())
             }
         }
@@ -700,50 +696,8 @@ impl CarmenLog {
             }
         });
         let poses = self.odometry_poses(source)?;
-        let model = RotTransRotModel::new(options.alphas).map_err(|e| DatasetError::Invalid {
-            file: self.file.clone(),
-            message: format!("odometry noise: {e}"),
-        })?;
-        let mut previous = poses[0];
-        let steps = self
-            .scans
-            .iter()
-            .zip(&poses)
-            .map(|(s, pose)| {
-                let delta = previous.between(pose);
-                previous = *pose;
-                let mut scan = s.scan.clone();
-                if let Some(r) = options.range_min {
-                    scan.geometry.range_min = r;
-                }
-                if let Some(r) = options.range_max {
-                    scan.geometry.range_max = r;
-                }
-                Step {
-                    time: s.ipc_timestamp,
-                    controls: vec![Control::Increment(IncrementControl { delta })],
-                    observations: Vec::new(),
-                    looked: true,
-                    scan: Some(scan),
-                }
-            })
-            .collect();
-        let name = self.file.file_name().map_or_else(
-            || "carmen".to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-        let stream = Stream {
-            name,
-            initial_pose: poses[0],
-            initial_covariance: Matrix3::zeros(),
-            initial_time: self.scans[0].ipc_timestamp,
-            motion: AnyMotionModel::RotTransRot(model),
-            sensor: None,
-            steps,
-            truth: None,
-        };
-        stream.validate()?;
-        Ok(stream)
+        let scans = self.scans.iter().map(|s| s.scan.clone()).collect();
+        laser_stream(&self.file, scans, &poses, options)
     }
 
     /// `(ipc_timestamp, robot pose)` of every scan from its laser pose
@@ -819,6 +773,68 @@ impl CarmenLog {
     pub fn write_corrected_file(&self, path: &Path, poses: &[Se2]) -> Result<(), DatasetError> {
         write_atomically(path, self.write_corrected(poses)?.as_bytes())
     }
+}
+
+/// The odometry `samples` (time-sorted, not empty) interpolated at `time`
+/// (linear in position, shorter arc in heading), held at the first or last
+/// sample outside their span.
+pub(crate) fn odometry_at(samples: &[(f64, Se2)], time: f64) -> Se2 {
+    let (first, last) = (samples[0], samples[samples.len() - 1]);
+    interpolate_pose(samples, time.clamp(first.0, last.0)).unwrap_or(last.1)
+}
+
+/// The laser stream of `scans` (time-ordered) taken at the odometry poses
+/// `poses` (see [`CarmenLog::to_stream`]), with `options`' noise and range
+/// overrides; named after `file`.
+pub(crate) fn laser_stream(
+    file: &Path,
+    scans: Vec<LaserScan>,
+    poses: &[Se2],
+    options: &CarmenStreamOptions,
+) -> Result<Stream, DatasetError> {
+    let model = RotTransRotModel::new(options.alphas).map_err(|e| DatasetError::Invalid {
+        file: file.to_path_buf(),
+        message: format!("odometry noise: {e}"),
+    })?;
+    let initial_time = scans.first().map_or(0.0, |s| s.time);
+    let mut previous = poses[0];
+    let steps = scans
+        .into_iter()
+        .zip(poses)
+        .map(|(mut scan, pose)| {
+            let delta = previous.between(pose);
+            previous = *pose;
+            if let Some(r) = options.range_min {
+                scan.geometry.range_min = r;
+            }
+            if let Some(r) = options.range_max {
+                scan.geometry.range_max = r;
+            }
+            Step {
+                time: scan.time,
+                controls: vec![Control::Increment(IncrementControl { delta })],
+                observations: Vec::new(),
+                looked: true,
+                scan: Some(scan),
+            }
+        })
+        .collect();
+    let name = file.file_name().map_or_else(
+        || "laser log".to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let stream = Stream {
+        name,
+        initial_pose: poses[0],
+        initial_covariance: Matrix3::zeros(),
+        initial_time,
+        motion: AnyMotionModel::RotTransRot(model),
+        sensor: None,
+        steps,
+        truth: None,
+    };
+    stream.validate()?;
+    Ok(stream)
 }
 
 /// Index (among the line's tokens) of the laser pose's x.

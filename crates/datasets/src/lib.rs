@@ -25,6 +25,7 @@ pub mod laser_simulator;
 mod lines;
 pub mod mrclam;
 pub mod relations;
+pub mod rosbag;
 pub mod simulator;
 pub mod source;
 #[cfg(feature = "embedded")]
