@@ -458,3 +458,44 @@ pub fn simulate_named(
     };
     simulate_laser(world, &config)
 }
+
+/// Reference relations for a simulated laser stream, exact from its true
+/// poses, for the relations metric (`diptych_eval::relations`): one between
+/// every two consecutive scans, and for each scan `i` one to the first
+/// later scan `j` at least `loop_gap` seconds after it whose true position
+/// is within `loop_radius` metres (a revisit: the loop closures a filter
+/// must get right). `delta = x_i^-1 x_j` of the true poses; times are the
+/// steps' times. Empty for a stream without true poses.
+pub fn truth_relations(
+    stream: &Stream,
+    loop_gap: f64,
+    loop_radius: f64,
+) -> Vec<crate::relations::Relation> {
+    let Some(truth) = stream.truth.as_ref() else {
+        return Vec::new();
+    };
+    // Pose k + 1 of the truth is the pose of step k.
+    let poses: Vec<(f64, Se2)> = stream
+        .steps
+        .iter()
+        .zip(truth.poses.iter().skip(1))
+        .filter_map(|(step, pose)| pose.map(|p| (step.time, p)))
+        .collect();
+    let relation = |i: usize, j: usize| crate::relations::Relation {
+        line: 0,
+        t1: poses[i].0,
+        t2: poses[j].0,
+        delta: poses[i].1.between(&poses[j].1),
+    };
+    let mut out: Vec<_> = (1..poses.len()).map(|j| relation(j - 1, j)).collect();
+    for i in 0..poses.len() {
+        let revisit = (i + 1..poses.len()).find(|&j| {
+            poses[j].0 - poses[i].0 >= loop_gap
+                && (poses[j].1.translation - poses[i].1.translation).norm() <= loop_radius
+        });
+        if let Some(j) = revisit {
+            out.push(relation(i, j));
+        }
+    }
+    out
+}

@@ -22,6 +22,7 @@ pub mod format;
 pub mod g2o;
 pub mod isam;
 pub mod laser_simulator;
+pub mod laser_source;
 mod lines;
 pub mod mrclam;
 pub mod relations;

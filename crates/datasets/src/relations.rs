@@ -18,7 +18,8 @@ use std::path::Path;
 /// One relation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Relation {
-    /// 1-based line of the file it was read from.
+    /// 1-based line of the file it was read from (0 for a relation not
+    /// read from a file).
     pub line: usize,
     /// Time of the first pose, s.
     pub t1: f64,

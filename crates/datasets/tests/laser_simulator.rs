@@ -198,3 +198,43 @@ fn named_worlds_open_as_sim_names_and_bad_configurations_are_errors() {
         assert!(simulate_laser(&world, &bad).is_err(), "{bad:?}");
     }
 }
+
+#[test]
+fn truth_relations_are_exact_and_include_the_loop_closures() {
+    use diptych_datasets::laser_simulator::truth_relations;
+    let config = LaserSimConfig::default();
+    let stream = simulate_laser(&LaserWorld::corridor_loop(), &config).expect("simulates");
+    let relations = truth_relations(&stream, 60.0, 1.0);
+    let steps = stream.steps.len();
+    assert!(
+        relations.len() > steps - 1,
+        "consecutive pairs and revisits"
+    );
+    let truth = stream.truth.as_ref().expect("truth");
+    let time_of = |t: f64| {
+        stream
+            .steps
+            .iter()
+            .position(|s| s.time == t)
+            .expect("a step time")
+    };
+    for r in &relations {
+        let (i, j) = (time_of(r.t1), time_of(r.t2));
+        let (a, b) = (
+            truth.poses[i + 1].expect("pose"),
+            truth.poses[j + 1].expect("pose"),
+        );
+        assert!(a.between(&b).approx_eq(&r.delta, 1e-12));
+    }
+    // The revisits: the 6 m driven past the start, about 1 m either side
+    // of each of its points, at least 60 s later.
+    let revisits: Vec<_> = relations.iter().filter(|r| r.t2 - r.t1 >= 60.0).collect();
+    assert!(!revisits.is_empty());
+    for r in &revisits {
+        let p = truth.poses[time_of(r.t2) + 1].expect("pose").translation;
+        assert!(
+            (9.0..=17.0).contains(&p.x) && (p.y - 0.75).abs() < 1e-9,
+            "{p:?}"
+        );
+    }
+}
