@@ -718,8 +718,11 @@ impl CarmenLog {
     /// `world_from_body`, at scan `k`): a "corrected" log. The odometry
     /// fields and every other line stay as they were (tokens of a rewritten
     /// line are joined by single spaces), so reading it back gives the same
-    /// scans, odometry and stream, with the new poses. Errors: a pose count
-    /// other than the scan count, a scan without a pose field.
+    /// scans, odometry and stream, with the new poses. A `ROBOTLASER1` line
+    /// holds its mount only as the difference of its two poses, so its robot
+    /// pose becomes `poses[k]` too (its odometry is then that of the `ODOM`
+    /// messages alone). Errors: a pose count other than the scan count, a
+    /// scan without a pose field.
     pub fn write_corrected(&self, poses: &[Se2]) -> Result<String, DatasetError> {
         if poses.len() != self.scans.len() {
             return Err(DatasetError::Invalid {
@@ -761,8 +764,14 @@ impl CarmenLog {
             let laser = pose.compose(&scan.scan.geometry.mount);
             numbers.clear();
             push_numbers(&mut numbers, &[laser.x(), laser.y(), laser.theta()]);
+            let width = if scan.message == ScanMessage::RobotLaser1 {
+                push_numbers(&mut numbers, &[pose.x(), pose.y(), pose.theta()]);
+                6
+            } else {
+                3
+            };
             let new: Vec<&str> = numbers.split_ascii_whitespace().collect();
-            tokens.splice(at..at + 3, new);
+            tokens.splice(at..at + width, new);
             out.push_str(&tokens.join(" "));
             out.push_str(ending);
         }

@@ -9,6 +9,7 @@ use diptych_datasets::carmen::{
 };
 use diptych_geometry::{LieGroup, Se2};
 use diptych_models::Control;
+use std::f64::consts::FRAC_PI_2;
 use std::io::Write;
 use std::path::Path;
 
@@ -413,4 +414,40 @@ fn a_scan_pose_source_uses_the_pose_field_less_the_mount() {
             .compose(&mount)
             .approx_eq(&Se2::identity(), 1e-15)
     );
+}
+
+#[test]
+fn robotlaser1_lines_are_corrected_in_their_laser_pose_and_param_limits_apply() {
+    let ranges = ["2.0"; 3].join(" ");
+    let text = format!(
+        "PARAM robot_front_laser_max 7.5 h 0\n\
+         ROBOTLASER1 0 -1.0 2.0 1.0 30.0 0.01 0 3 {ranges} 0 0.1 0 0 0 0 0 0 0 0 0 0 5.0 h 0\n\
+         FLASER 3 1 2 3 0 0 0 0 0 0 6.0 h 1\n"
+    );
+    let log = read(&text).expect("reads");
+    // The message's own maximum wins over the PARAM; the FLASER gets the PARAM.
+    assert_eq!(log.scans[0].scan.geometry.range_max, 30.0);
+    assert_eq!(log.scans[1].scan.geometry.range_max, 7.5);
+    let mount = log.scans[0].scan.geometry.mount;
+    assert!(mount.approx_eq(&Se2::new(0.1, 0.0, 0.0), 1e-12));
+    let estimate = [Se2::new(1.0, 2.0, FRAC_PI_2), Se2::new(3.0, 4.0, 0.5)];
+    let corrected = read(&log.write_corrected(&estimate).expect("writes")).expect("reads back");
+    let a = &corrected.scans[0];
+    // The laser pose is the estimate with the mount: 0.1 m along +y; the
+    // robot pose is the estimate, so that the mount is kept.
+    assert!(
+        a.laser_pose
+            .expect("pose")
+            .approx_eq(&Se2::new(1.0, 2.1, FRAC_PI_2), 1e-12)
+    );
+    assert!(
+        a.odometry_pose
+            .expect("robot pose")
+            .approx_eq(&estimate[0], 1e-12)
+    );
+    assert!(a.scan.geometry.mount.approx_eq(&mount, 1e-12));
+    let trajectory = corrected.pose_trajectory().expect("poses");
+    for (k, (_, p)) in trajectory.iter().enumerate() {
+        assert!(p.approx_eq(&estimate[k], 1e-12), "scan {k}");
+    }
 }
