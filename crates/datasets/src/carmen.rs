@@ -665,14 +665,10 @@ impl CarmenLog {
                     .iter()
                     .map(|o| (o.ipc_timestamp, o.pose))
                     .collect();
-                let (first, last) = (samples[0], samples[samples.len() - 1]);
                 Ok(self
                     .scans
                     .iter()
-                    .map(|s| {
-                        let t = s.ipc_timestamp.clamp(first.0, last.0);
-                        interpolate_pose(&samples, t).unwrap_or(last.1)
-                    })
+                    .map(|s| odometry_at(&samples, s.ipc_timestamp))
                     .collect())
             }
         }
@@ -700,50 +696,8 @@ impl CarmenLog {
             }
         });
         let poses = self.odometry_poses(source)?;
-        let model = RotTransRotModel::new(options.alphas).map_err(|e| DatasetError::Invalid {
-            file: self.file.clone(),
-            message: format!("odometry noise: {e}"),
-        })?;
-        let mut previous = poses[0];
-        let steps = self
-            .scans
-            .iter()
-            .zip(&poses)
-            .map(|(s, pose)| {
-                let delta = previous.between(pose);
-                previous = *pose;
-                let mut scan = s.scan.clone();
-                if let Some(r) = options.range_min {
-                    scan.geometry.range_min = r;
-                }
-                if let Some(r) = options.range_max {
-                    scan.geometry.range_max = r;
-                }
-                Step {
-                    time: s.ipc_timestamp,
-                    controls: vec![Control::Increment(IncrementControl { delta })],
-                    observations: Vec::new(),
-                    looked: true,
-                    scan: Some(scan),
-                }
-            })
-            .collect();
-        let name = self.file.file_name().map_or_else(
-            || "carmen".to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-        let stream = Stream {
-            name,
-            initial_pose: poses[0],
-            initial_covariance: Matrix3::zeros(),
-            initial_time: self.scans[0].ipc_timestamp,
-            motion: AnyMotionModel::RotTransRot(model),
-            sensor: None,
-            steps,
-            truth: None,
-        };
-        stream.validate()?;
-        Ok(stream)
+        let scans = self.scans.iter().map(|s| s.scan.clone()).collect();
+        laser_stream(&self.file, scans, &poses, options)
     }
 
     /// `(ipc_timestamp, robot pose)` of every scan from its laser pose
@@ -764,8 +718,11 @@ impl CarmenLog {
     /// `world_from_body`, at scan `k`): a "corrected" log. The odometry
     /// fields and every other line stay as they were (tokens of a rewritten
     /// line are joined by single spaces), so reading it back gives the same
-    /// scans, odometry and stream, with the new poses. Errors: a pose count
-    /// other than the scan count, a scan without a pose field.
+    /// scans, odometry and stream, with the new poses. A `ROBOTLASER1` line
+    /// holds its mount only as the difference of its two poses, so its robot
+    /// pose becomes `poses[k]` too (its odometry is then that of the `ODOM`
+    /// messages alone). Errors: a pose count other than the scan count, a
+    /// scan without a pose field.
     pub fn write_corrected(&self, poses: &[Se2]) -> Result<String, DatasetError> {
         if poses.len() != self.scans.len() {
             return Err(DatasetError::Invalid {
@@ -807,8 +764,14 @@ impl CarmenLog {
             let laser = pose.compose(&scan.scan.geometry.mount);
             numbers.clear();
             push_numbers(&mut numbers, &[laser.x(), laser.y(), laser.theta()]);
+            let width = if scan.message == ScanMessage::RobotLaser1 {
+                push_numbers(&mut numbers, &[pose.x(), pose.y(), pose.theta()]);
+                6
+            } else {
+                3
+            };
             let new: Vec<&str> = numbers.split_ascii_whitespace().collect();
-            tokens.splice(at..at + 3, new);
+            tokens.splice(at..at + width, new);
             out.push_str(&tokens.join(" "));
             out.push_str(ending);
         }
@@ -819,6 +782,68 @@ impl CarmenLog {
     pub fn write_corrected_file(&self, path: &Path, poses: &[Se2]) -> Result<(), DatasetError> {
         write_atomically(path, self.write_corrected(poses)?.as_bytes())
     }
+}
+
+/// The odometry `samples` (time-sorted, not empty) interpolated at `time`
+/// (linear in position, shorter arc in heading), held at the first or last
+/// sample outside their span.
+pub(crate) fn odometry_at(samples: &[(f64, Se2)], time: f64) -> Se2 {
+    let (first, last) = (samples[0], samples[samples.len() - 1]);
+    interpolate_pose(samples, time.clamp(first.0, last.0)).unwrap_or(last.1)
+}
+
+/// The laser stream of `scans` (time-ordered) taken at the odometry poses
+/// `poses` (see [`CarmenLog::to_stream`]), with `options`' noise and range
+/// overrides; named after `file`.
+pub(crate) fn laser_stream(
+    file: &Path,
+    scans: Vec<LaserScan>,
+    poses: &[Se2],
+    options: &CarmenStreamOptions,
+) -> Result<Stream, DatasetError> {
+    let model = RotTransRotModel::new(options.alphas).map_err(|e| DatasetError::Invalid {
+        file: file.to_path_buf(),
+        message: format!("odometry noise: {e}"),
+    })?;
+    let initial_time = scans.first().map_or(0.0, |s| s.time);
+    let mut previous = poses[0];
+    let steps = scans
+        .into_iter()
+        .zip(poses)
+        .map(|(mut scan, pose)| {
+            let delta = previous.between(pose);
+            previous = *pose;
+            if let Some(r) = options.range_min {
+                scan.geometry.range_min = r;
+            }
+            if let Some(r) = options.range_max {
+                scan.geometry.range_max = r;
+            }
+            Step {
+                time: scan.time,
+                controls: vec![Control::Increment(IncrementControl { delta })],
+                observations: Vec::new(),
+                looked: true,
+                scan: Some(scan),
+            }
+        })
+        .collect();
+    let name = file.file_name().map_or_else(
+        || "laser log".to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let stream = Stream {
+        name,
+        initial_pose: poses[0],
+        initial_covariance: Matrix3::zeros(),
+        initial_time,
+        motion: AnyMotionModel::RotTransRot(model),
+        sensor: None,
+        steps,
+        truth: None,
+    };
+    stream.validate()?;
+    Ok(stream)
 }
 
 /// Index (among the line's tokens) of the laser pose's x.
