@@ -409,7 +409,7 @@ impl FastSlam {
 /// tangent of the mean, started at the heaviest pose) and the weighted
 /// sample covariance in the right tangent at the mean. `weights` are
 /// normalised and as many as `poses`; the poses must not be empty.
-fn weighted_pose_moments(poses: &[Se2], weights: &[f64]) -> (Se2, Matrix3<f64>) {
+pub(crate) fn weighted_pose_moments(poses: &[Se2], weights: &[f64]) -> (Se2, Matrix3<f64>) {
     let heaviest = weights
         .iter()
         .enumerate()
@@ -441,7 +441,7 @@ fn weighted_pose_moments(poses: &[Se2], weights: &[f64]) -> (Se2, Matrix3<f64>) 
 /// The random stream of `(seed, step, particle)`: a ChaCha8 generator keyed
 /// by the seed, on the 64-bit ChaCha stream numbered by a splitmix64 mix of
 /// the step and the particle index.
-fn stream_rng(seed: u64, step: u64, particle: u64) -> ChaCha8Rng {
+pub(crate) fn stream_rng(seed: u64, step: u64, particle: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(splitmix64(
         step.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ splitmix64(particle),

@@ -54,6 +54,7 @@
 
 pub mod config;
 pub mod filter;
+pub mod grid;
 pub mod map;
 pub mod particle;
 pub mod path;
@@ -62,6 +63,7 @@ pub mod view;
 
 pub use config::{FastSlamConfig, FastSlamVersion, LogOddsConfig};
 pub use filter::{FastSlam, WeightCollapse};
+pub use grid::{GridFastSlam, GridFastSlamConfig, Proposal};
 pub use map::{Landmark, LandmarkMap};
 pub use particle::Particle;
 pub use path::ParticlePath;

@@ -1,0 +1,102 @@
+//! Grid FastSLAM on the simulated corridor loop: map sharing between
+//! particles, determinism by seed, the trajectory at every scan. (Accuracy
+//! against the truth is scored in `diptych-eval`'s tests, with its
+//! relations metric.)
+
+use diptych_core::{OnlineEstimator, Stream};
+use diptych_datasets::laser_simulator::{LaserSimConfig, LaserWorld, simulate_laser};
+use diptych_fastslam::{GridFastSlam, GridFastSlamConfig, Proposal};
+
+fn corridor(seed: u64, noise_scale: f64) -> Stream {
+    let config = LaserSimConfig {
+        seed,
+        noise_scale,
+        ..LaserSimConfig::default()
+    };
+    simulate_laser(&LaserWorld::corridor_loop(), &config).expect("simulates")
+}
+
+fn run(stream: &Stream, proposal: Proposal, particles: usize, seed: u64) -> GridFastSlam {
+    let config = GridFastSlamConfig {
+        particles,
+        proposal,
+        seed,
+        ..GridFastSlamConfig::default()
+    };
+    let mut filter = GridFastSlam::new(config).expect("valid config");
+    filter.reset(stream).expect("laser stream");
+    for step in &stream.steps {
+        filter.step(step).expect("step");
+    }
+    filter
+}
+
+#[test]
+fn particles_share_their_maps_and_a_seed_repeats_the_run() {
+    let mut stream = corridor(5, 1.0);
+    stream.steps.truncate(300);
+    let a = run(&stream, Proposal::Improved, 20, 9);
+    let b = run(&stream, Proposal::Improved, 20, 9);
+    assert_eq!(a.estimate().trajectory, b.estimate().trajectory);
+    let one = a.best().expect("a best particle").map.memory_bytes();
+    let all = a.map_memory_bytes();
+    // Twenty unshared maps would take twenty times one.
+    assert!(
+        all <= 5 * one,
+        "{all} bytes for 20 maps of {one} bytes each"
+    );
+    let c = run(&stream, Proposal::Improved, 20, 10);
+    assert_ne!(a.estimate().trajectory, c.estimate().trajectory);
+}
+
+#[test]
+fn every_step_has_a_pose_and_unprocessed_scans_follow_the_odometry() {
+    use diptych_models::MotionModel;
+    let mut stream = corridor(6, 1.0);
+    stream.steps.truncate(200);
+    let filter = run(&stream, Proposal::Improved, 5, 3);
+    let trajectory = filter.estimate().trajectory;
+    assert_eq!(trajectory.len(), stream.steps.len() + 1);
+    let counts = filter.counts();
+    assert_eq!(counts.scans, 200);
+    assert!(
+        counts.processed_scans > 10 && counts.processed_scans < 40,
+        "{counts:?}"
+    );
+    // Between processed scans a step's pose is the previous one moved by
+    // the step's odometry; at most one step per processed scan differs.
+    let jumps = stream
+        .steps
+        .iter()
+        .enumerate()
+        .filter(|(k, step)| {
+            let predicted = step
+                .controls
+                .iter()
+                .fold(trajectory[*k], |x, u| stream.motion.predict(&x, u));
+            !predicted.approx_eq(&trajectory[k + 1], 1e-9)
+        })
+        .count();
+    assert!(
+        jumps < counts.processed_scans,
+        "{jumps} steps off the odometry"
+    );
+    assert_eq!(filter.particle_paths()[0].len(), counts.processed_scans + 1);
+}
+
+#[test]
+fn bad_settings_and_a_step_before_reset_are_errors() {
+    let zero = GridFastSlamConfig {
+        particles: 0,
+        ..GridFastSlamConfig::default()
+    };
+    assert!(GridFastSlam::new(zero).is_err());
+    let negative = GridFastSlamConfig {
+        resolution: -0.05,
+        ..GridFastSlamConfig::default()
+    };
+    assert!(GridFastSlam::new(negative).is_err());
+    let mut filter = GridFastSlam::new(GridFastSlamConfig::default()).expect("defaults");
+    let stream = corridor(7, 1.0);
+    assert!(filter.step(&stream.steps[0]).is_err());
+}
