@@ -1,0 +1,92 @@
+//! Grid FastSLAM on the simulated corridor loop (58 m round a block, odometry
+//! noise three times the declared one), scored by the relations metric
+//! against relations built from the true poses: the improved proposal
+//! closes the loop, beats the motion proposal at the same particle count
+//! and raw odometry; scan-matched odometry beats raw odometry.
+
+use diptych_core::{OnlineEstimator, Stream};
+use diptych_datasets::laser_simulator::{
+    LaserSimConfig, LaserWorld, simulate_laser, truth_relations,
+};
+use diptych_eval::{pose_times, relations_score};
+use diptych_fastslam::{GridFastSlam, GridFastSlamConfig, Proposal};
+use diptych_geometry::Se2;
+use diptych_models::MotionModel;
+
+fn corridor(seed: u64, noise_scale: f64) -> Stream {
+    let config = LaserSimConfig {
+        seed,
+        noise_scale,
+        ..LaserSimConfig::default()
+    };
+    simulate_laser(&LaserWorld::corridor_loop(), &config).expect("simulates")
+}
+
+fn run(stream: &Stream, proposal: Proposal, particles: usize, seed: u64) -> Vec<Se2> {
+    let config = GridFastSlamConfig {
+        particles,
+        proposal,
+        seed,
+        ..GridFastSlamConfig::default()
+    };
+    let mut filter = GridFastSlam::new(config).expect("valid config");
+    filter.reset(stream).expect("laser stream");
+    for step in &stream.steps {
+        filter.step(step).expect("step");
+    }
+    filter.estimate().trajectory
+}
+
+fn odometry(stream: &Stream) -> Vec<Se2> {
+    let mut pose = stream.initial_pose;
+    let mut poses = vec![pose];
+    for step in &stream.steps {
+        pose = step
+            .controls
+            .iter()
+            .fold(pose, |x, u| stream.motion.predict(&x, u));
+        poses.push(pose);
+    }
+    poses
+}
+
+/// Mean absolute translational relations error (m) of `trajectory` over the
+/// simulator's exact relations that span at least 60 s (the revisits within
+/// 1 m: the loop closure, which a filter must get right).
+fn relations_error(stream: &Stream, trajectory: &[Se2]) -> f64 {
+    let mut relations = truth_relations(stream, 60.0, 1.0);
+    relations.retain(|r| r.t2 - r.t1 >= 60.0);
+    assert!(relations.len() > 20, "{} loop relations", relations.len());
+    relations_score(&pose_times(stream), trajectory, &relations)
+        .expect("scores")
+        .abs_translation_m
+        .mean
+}
+
+#[test]
+fn the_improved_proposal_closes_the_loop_and_beats_motion_and_odometry() {
+    let stream = corridor(3, 3.0);
+    let raw = relations_error(&stream, &odometry(&stream));
+    let improved = relations_error(&stream, &run(&stream, Proposal::Improved, 30, 1));
+    let motion = relations_error(&stream, &run(&stream, Proposal::Motion, 30, 1));
+    assert!(improved < 0.15, "improved {improved} m (odometry {raw} m)");
+    assert!(
+        improved < 0.5 * raw,
+        "improved {improved} m, odometry {raw} m"
+    );
+    assert!(
+        improved < motion,
+        "improved {improved} m, motion {motion} m"
+    );
+}
+
+#[test]
+fn scan_matched_odometry_beats_raw_odometry() {
+    let stream = corridor(4, 3.0);
+    let raw = relations_error(&stream, &odometry(&stream));
+    let scan_odometry = relations_error(&stream, &run(&stream, Proposal::ScanOdometry, 30, 2));
+    assert!(
+        scan_odometry < raw,
+        "scan odometry {scan_odometry} m, odometry {raw} m"
+    );
+}
