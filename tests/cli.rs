@@ -519,3 +519,77 @@ fn relations_scores_a_tum_trajectory_and_names_bad_input() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("t.relations:1:"), "{stderr}");
 }
+
+#[test]
+fn gridslam_maps_and_scores_a_simulated_laser_world() {
+    let map = scratch("gridslam-map");
+    let tum = scratch("gridslam.tum");
+    let v = json(&[
+        "gridslam",
+        "sim:room",
+        "--particles",
+        "10",
+        "--map",
+        map.to_str().expect("utf-8"),
+        "--tum",
+        tum.to_str().expect("utf-8"),
+        "--json",
+        "--quiet",
+    ]);
+    for key in [
+        "time_s",
+        "scans",
+        "processed_scans",
+        "particles",
+        "resamplings",
+        "map_memory_bytes",
+    ] {
+        assert!(v[key].is_number(), "{key} missing: {v}");
+    }
+    assert!(v["peak_memory_bytes"].is_number() || v["peak_memory_bytes"].is_null());
+    assert_eq!(v["particles"], 10);
+    let relations = &v["relations"]["abs_translation_m"]["mean"];
+    assert!(relations.as_f64().expect("relations") < 0.1, "{v}");
+    assert!(v["ate"]["rmse"].as_f64().expect("ATE") < 0.2, "{v}");
+    for ext in ["pgm", "yaml", "png"] {
+        assert!(map.with_extension(ext).is_file(), "{ext} not written");
+    }
+    let poses = std::fs::read_to_string(&tum).expect("TUM written");
+    assert_eq!(
+        poses.lines().count() as u64,
+        v["steps"].as_u64().expect("steps") + 1
+    );
+    // The map of the same log along the written trajectory.
+    let rendered = scratch("rendered");
+    let out = diptych(&[
+        "map",
+        "sim:room",
+        "--poses",
+        tum.to_str().expect("utf-8"),
+        "--output",
+        rendered.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(rendered.with_extension("png").is_file());
+}
+
+#[test]
+fn gridslam_names_a_malformed_log_and_an_unknown_world() {
+    let log = scratch("bad.clf");
+    std::fs::write(
+        &log,
+        "ODOM 0 0 0 0 0 0 1.0 host 1.0\nFLASER 3 1.0 2.0 0 0 0 0 0 0 2.0 host 2.0\n",
+    )
+    .expect("write");
+    let out = diptych(&["gridslam", log.to_str().expect("utf-8"), "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("bad.clf:2"), "{stderr}");
+    let out = diptych(&["gridslam", "sim:nowhere", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("corridor-loop"));
+}

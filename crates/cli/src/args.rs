@@ -74,6 +74,11 @@ pub enum Command {
     Incremental(IncrementalArgs),
     /// Every estimator on the same step stream: metrics, figures, report.
     Compare(CompareArgs),
+    /// Grid-based FastSLAM on a laser log: occupancy maps, scan matching,
+    /// the improved, scan-odometry or motion proposal.
+    Gridslam(GridslamArgs),
+    /// The occupancy map of a laser log along a given trajectory.
+    Map(MapArgs),
     /// Scores a trajectory against Kümmerle et al.'s relations: mean and
     /// sample std of the translational (m, m^2) and rotational (deg, deg^2)
     /// errors.
@@ -91,6 +96,99 @@ pub enum Command {
     /// The side-by-side demo: `compare` on the embedded loop world with
     /// every estimator, printing the table and writing the HTML report.
     Demo(DemoArgs),
+}
+
+/// Where a laser log comes from and how its scans are read.
+#[derive(Debug, Args)]
+pub struct LaserInputArgs {
+    /// A CARMEN log (gzip or plain), a ROS1 bag, an embedded laser log
+    /// (`intel`) or a simulated laser world `sim:<world>`.
+    pub input: String,
+    /// Ranges below this are no return, m (default: the log's).
+    #[arg(long)]
+    pub range_min: Option<f64>,
+    /// Ranges at or beyond this are no return, m (default: the log's).
+    #[arg(long)]
+    pub range_max: Option<f64>,
+    /// Seed of a simulated world.
+    #[arg(long, default_value_t = 1)]
+    pub sim_seed: u64,
+    /// Keep only the first `steps` scans.
+    #[arg(long)]
+    pub steps: Option<usize>,
+}
+
+/// The grid FastSLAM proposal.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ProposalChoice {
+    /// Grisetti et al. 2007: scan match per particle, Gaussian fitted around the mode.
+    Improved,
+    /// Hähnel et al. 2003: scan-matched odometry as the motion input.
+    ScanOdometry,
+    /// Probabilistic Robotics table 13.4: samples of the odometry motion model.
+    Motion,
+}
+
+/// `diptych gridslam`.
+#[derive(Debug, Args)]
+pub struct GridslamArgs {
+    /// The laser log.
+    #[command(flatten)]
+    pub laser: LaserInputArgs,
+    /// The proposal distribution.
+    #[arg(long, value_enum, default_value = "improved")]
+    pub proposal: ProposalChoice,
+    /// Number of particles.
+    #[arg(long, default_value_t = 30)]
+    pub particles: usize,
+    /// Cell side of the maps, m.
+    #[arg(long, default_value_t = 0.05)]
+    pub resolution: f64,
+    /// Process a scan after the robot moved this far, m.
+    #[arg(long, default_value_t = 1.0)]
+    pub linear_update: f64,
+    /// ... or turned this much, rad.
+    #[arg(long, default_value_t = 0.5)]
+    pub angular_update: f64,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the best particle's map here: `<path>.pgm`, `<path>.yaml`
+    /// (ROS map_server) and `<path>.png`.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Write the best particle's trajectory (every scan) in TUM format here.
+    #[arg(long)]
+    pub tum: Option<PathBuf>,
+    /// Score against this Kümmerle relations file (an embedded log is
+    /// scored against its own relations without it).
+    #[arg(long)]
+    pub relations: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `diptych map`.
+#[derive(Debug, Args)]
+pub struct MapArgs {
+    /// The laser log whose scans are mapped.
+    #[command(flatten)]
+    pub laser: LaserInputArgs,
+    /// The trajectory: a TUM file or a corrected CARMEN log, interpolated
+    /// at each scan's time (default: the log's odometry, which in a
+    /// corrected log is its corrected poses).
+    #[arg(long)]
+    pub poses: Option<PathBuf>,
+    /// Cell side, m.
+    #[arg(long, default_value_t = 0.05)]
+    pub resolution: f64,
+    /// Output: `<path>.pgm`, `<path>.yaml` and `<path>.png`.
+    #[arg(long, default_value = "out/map")]
+    pub output: PathBuf,
 }
 
 /// `diptych demo`.

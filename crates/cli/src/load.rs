@@ -33,3 +33,36 @@ pub fn load(args: &DatasetArgs, options: &SourceOptions) -> Result<Loaded, CliEr
     }
     Ok(loaded)
 }
+
+/// Loads the laser log the arguments name (`diptych_datasets::laser_source`).
+pub fn load_laser(
+    args: &crate::args::LaserInputArgs,
+) -> Result<diptych_datasets::laser_source::LaserLog, CliError> {
+    use diptych_datasets::carmen::{CarmenReadOptions, CarmenStreamOptions};
+    use diptych_datasets::laser_source::{LaserSourceOptions, open_laser};
+    let defaults = LaserSourceOptions::default();
+    let options = LaserSourceOptions {
+        read: CarmenReadOptions {
+            range_min: args.range_min,
+            range_max: args.range_max,
+        },
+        stream: CarmenStreamOptions {
+            range_min: args.range_min,
+            range_max: args.range_max,
+            ..defaults.stream
+        },
+        simulation: diptych_datasets::laser_simulator::LaserSimConfig {
+            seed: args.sim_seed,
+            ..defaults.simulation.clone()
+        },
+        ..defaults
+    };
+    let mut log = open_laser(&args.input, &options)?;
+    if let Some(n) = args.steps {
+        log.stream.steps.truncate(n);
+        if let Some(truth) = log.stream.truth.as_mut() {
+            truth.poses.truncate(n + 1);
+        }
+    }
+    Ok(log)
+}

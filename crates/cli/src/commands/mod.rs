@@ -5,8 +5,10 @@ mod compare;
 mod convert;
 mod datasets;
 mod fastslam;
+mod gridslam;
 mod incremental;
 mod info;
+mod map;
 mod optimize;
 mod relations;
 mod simulate;
@@ -39,6 +41,8 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Certify(args) => certify::run(&args),
         Command::Fastslam(args) => fastslam::run(&args),
         Command::Incremental(args) => incremental::run(&args),
+        Command::Gridslam(args) => gridslam::run(&args),
+        Command::Map(args) => map::run(&args),
         Command::Compare(args) => compare::run(&args),
         Command::Relations {
             trajectory,

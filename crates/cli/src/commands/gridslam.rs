@@ -1,0 +1,197 @@
+//! `diptych gridslam`: grid-based FastSLAM on a laser log.
+
+use crate::CliError;
+use crate::args::{GridslamArgs, ProposalChoice};
+use crate::load::load_laser;
+use crate::output::{planar_trajectory, print_json, progress_bar};
+use diptych_core::OnlineEstimator;
+use diptych_datasets::relations::read_relations_file;
+use diptych_datasets::tum::write_trajectory_file;
+use diptych_eval::relations::{RelationsScore, relations_score};
+use diptych_eval::results::TrajectoryScore;
+use diptych_eval::{ScoreSettings, peak_memory_bytes, pose_times, score_estimate};
+use diptych_fastslam::{GridFastSlam, GridFastSlamConfig, Proposal};
+use serde::Serialize;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// What a run did, how fast and how well.
+#[derive(Serialize)]
+struct Report<'a> {
+    dataset: &'a str,
+    proposal: &'static str,
+    particles: usize,
+    seed: u64,
+    /// Steps (scans and odometry) of the log.
+    steps: usize,
+    /// Steps that carried a scan.
+    scans: usize,
+    /// Scans the filter processed (the update triggers fired).
+    processed_scans: usize,
+    /// Resamplings.
+    resamplings: usize,
+    /// Improved-proposal draws that fell back to the motion model.
+    fallbacks: usize,
+    /// Wall-clock time of the steps, s.
+    time_s: f64,
+    /// Duration of the log (last step time minus the first), s.
+    log_duration_s: f64,
+    /// `log_duration_s / time_s`.
+    real_time_factor: f64,
+    /// Peak resident memory of the process, bytes (Linux).
+    peak_memory_bytes: Option<u64>,
+    /// Bytes of all particles' maps, each shared tile once.
+    map_memory_bytes: usize,
+    /// Bytes of the best particle's map alone.
+    best_map_bytes: usize,
+    /// The relations metric of the best particle's trajectory.
+    relations: Option<RelationsScore>,
+    /// ATE of the best particle's trajectory against the true poses of a
+    /// simulated world.
+    ate: Option<TrajectoryScore>,
+}
+
+fn config(args: &GridslamArgs) -> GridFastSlamConfig {
+    GridFastSlamConfig {
+        particles: args.particles,
+        proposal: match args.proposal {
+            ProposalChoice::Improved => Proposal::Improved,
+            ProposalChoice::ScanOdometry => Proposal::ScanOdometry,
+            ProposalChoice::Motion => Proposal::Motion,
+        },
+        resolution: args.resolution,
+        linear_update: args.linear_update,
+        angular_update: args.angular_update,
+        seed: args.seed,
+        ..GridFastSlamConfig::default()
+    }
+}
+
+/// Writes `<base>.pgm`, `<base>.yaml` and `<base>.png` of `grid`.
+pub(crate) fn write_map(grid: &diptych_laser::OccupancyGrid, base: &Path) -> Result<(), CliError> {
+    let fail = |e: diptych_laser::LaserError| CliError::msg(e.to_string());
+    diptych_laser::write_map_server(grid, base).map_err(fail)?;
+    diptych_laser::write_png(grid, &base.with_extension("png")).map_err(fail)
+}
+
+pub fn run(args: &GridslamArgs) -> Result<(), CliError> {
+    let data = load_laser(&args.laser)?;
+    let stream = &data.stream;
+    let name = data.name.as_str();
+    let relations = match &args.relations {
+        Some(path) => Some(read_relations_file(path)?),
+        None => data.relations.clone(),
+    };
+    let mut filter = GridFastSlam::new(config(args)).map_err(|e| CliError::msg(e.to_string()))?;
+    filter
+        .reset(stream)
+        .map_err(|e| CliError::msg(format!("{name}: {e}")))?;
+    let bar = progress_bar(stream.steps.len() as u64, "gridslam", args.quiet);
+    bar.enable_steady_tick(Duration::from_millis(250));
+    let start = Instant::now();
+    for (k, step) in stream.steps.iter().enumerate() {
+        filter
+            .step(step)
+            .map_err(|e| CliError::msg(format!("{name}: {e}")))?;
+        if k % 64 == 0 {
+            let counts = filter.counts();
+            let neff = filter.effective_sizes().last().copied().unwrap_or(f64::NAN);
+            bar.set_message(format!(
+                "{} processed, N_eff {neff:.1}, {} resamplings",
+                counts.processed_scans, counts.resamplings
+            ));
+        }
+        bar.set_position(k as u64 + 1);
+    }
+    let time_s = start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let estimate = filter.estimate();
+    let times = pose_times(stream);
+    let relations = relations
+        .map(|r| relations_score(&times, &estimate.trajectory, &r))
+        .transpose()
+        .map_err(|e| CliError::msg(format!("{name}: relations: {e}")))?;
+    let ate = if stream.truth.is_some() {
+        score_estimate(
+            stream,
+            &estimate.trajectory,
+            &[],
+            None,
+            &ScoreSettings::default(),
+        )
+        .map_err(|e| CliError::msg(format!("{name}: {e}")))?
+        .ate
+    } else {
+        None
+    };
+    let best = filter
+        .best()
+        .ok_or_else(|| CliError::msg(format!("{name}: no particle")))?;
+    if let Some(base) = &args.map {
+        write_map(&best.map, base)?;
+    }
+    if let Some(path) = &args.tum {
+        write_trajectory_file(
+            path,
+            &planar_trajectory(times.clone(), &estimate.trajectory),
+        )?;
+    }
+    let counts = filter.counts();
+    let log_duration_s =
+        times.last().copied().unwrap_or(0.0) - times.first().copied().unwrap_or(0.0);
+    let report = Report {
+        dataset: name,
+        proposal: filter.config().proposal.name(),
+        particles: filter.particles().len(),
+        seed: args.seed,
+        steps: counts.steps,
+        scans: counts.scans,
+        processed_scans: counts.processed_scans,
+        resamplings: counts.resamplings,
+        fallbacks: counts.fallbacks,
+        time_s,
+        log_duration_s,
+        real_time_factor: if time_s > 0.0 {
+            log_duration_s / time_s
+        } else {
+            f64::INFINITY
+        },
+        peak_memory_bytes: peak_memory_bytes(),
+        map_memory_bytes: filter.map_memory_bytes(),
+        best_map_bytes: best.map.memory_bytes(),
+        relations,
+        ate,
+    };
+    if args.json {
+        return print_json(&report);
+    }
+    outln!(
+        "grid FastSLAM ({}) on {name}: {} particles, {} of {} scans processed, {} resamplings, {:.1} s ({:.0}x real time)",
+        report.proposal,
+        report.particles,
+        report.processed_scans,
+        report.scans,
+        report.resamplings,
+        report.time_s,
+        report.real_time_factor
+    );
+    outln!(
+        "  maps {:.1} MiB for all particles, {:.1} MiB for one",
+        report.map_memory_bytes as f64 / 1048576.0,
+        report.best_map_bytes as f64 / 1048576.0
+    );
+    if let Some(r) = &report.relations {
+        outln!(
+            "  relations ({}): translation {:.4} +/- {:.4} m, rotation {:.3} +/- {:.3} deg",
+            r.count,
+            r.abs_translation_m.mean,
+            r.abs_translation_m.std,
+            r.abs_rotation_deg.mean,
+            r.abs_rotation_deg.std
+        );
+    }
+    if let Some(ate) = &report.ate {
+        outln!("  ATE {:.3} m", ate.rmse);
+    }
+    Ok(())
+}
