@@ -21,6 +21,7 @@ from ._diptych import (
     DiptychError,
     EstimatorError,
     Factor,
+    Filter,
     Graph,
     Isam2,
     Noise,
@@ -35,7 +36,7 @@ from ._diptych import (
     key,
     optimize,
 )
-from . import datasets
+from . import datasets, metrics
 
 
 def X(index: int) -> str:
@@ -54,6 +55,7 @@ __all__ = [
     "DiptychError",
     "EstimatorError",
     "Factor",
+    "Filter",
     "Graph",
     "Isam2",
     "L",
@@ -69,5 +71,6 @@ __all__ = [
     "compare",
     "datasets",
     "key",
+    "metrics",
     "optimize",
 ]

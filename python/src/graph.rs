@@ -87,7 +87,9 @@ impl Graph {
                     c.graph_factor(py, &Self::dims(&self.graph.values, c.var_ids())?, raised)?
                 }
             };
-            problem.add_factor(factor).map_err(errors::solver)?;
+            problem
+                .add_factor(factor)
+                .map_err(|e| raised.take().unwrap_or_else(|| errors::solver(e)))?;
         }
         Ok(problem)
     }

@@ -5,17 +5,22 @@ use crate::arrays::to_matrix;
 use crate::custom::{CustomFactor, RaisedSlot, value_dim};
 use crate::errors;
 use crate::factor::Factor;
-use crate::values::{PyValues, extract_key, key_text};
-use diptych_core::VarId;
+use crate::values::{PyValues, extract_key, key_text, value_from_py, value_to_py};
+use diptych_core::{Value, VarId};
+use diptych_geometry::{Se2, Se3};
 use diptych_smoother::isam2::{Factorization, Isam2 as Engine, Isam2Params, RelinearizeThreshold};
 use diptych_smoother::{GraphFactor, Key};
+use nalgebra::{Vector2, Vector3};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// iSAM2 (Kaess et al. 2012): a Bayes tree with fluid relinearisation.
 /// Defaults are GTSAM's: relinearisation threshold 0.1 checked every 10
-/// updates, wildfire threshold 0.001, Cholesky cliques. `exact=True`
+/// updates, wildfire threshold 0.001, Cholesky cliques.
+/// `model_error_threshold` (default 0: off; not in GTSAM) relinearises, at a
+/// check, the variables of a factor whose cost differs from its linear
+/// model by more than this (cost units). `exact=True`
 /// makes every update a full Gauss-Newton step (threshold 0, skip 1,
 /// wildfire 0).
 #[pyclass(module = "diptych")]
@@ -69,11 +74,12 @@ impl Isam2 {
 #[pymethods]
 impl Isam2 {
     #[new]
-    #[pyo3(signature = (*, relinearize_threshold=0.1, relinearize_skip=10, wildfire_threshold=0.001, factorization="cholesky", exact=false))]
+    #[pyo3(signature = (*, relinearize_threshold=0.1, relinearize_skip=10, wildfire_threshold=0.001, model_error_threshold=0.0, factorization="cholesky", exact=false))]
     fn new(
         relinearize_threshold: f64,
         relinearize_skip: usize,
         wildfire_threshold: f64,
+        model_error_threshold: f64,
         factorization: &str,
         exact: bool,
     ) -> PyResult<Self> {
@@ -96,8 +102,8 @@ impl Isam2 {
                 relinearize_threshold: RelinearizeThreshold::Uniform(relinearize_threshold),
                 relinearize_skip,
                 wildfire_threshold,
+                model_error_threshold,
                 factorization,
-                ..Isam2Params::default()
             }
         };
         Ok(Self {
@@ -152,9 +158,48 @@ impl Isam2 {
         )?;
         Ok(d)
     }
+    /// Adds a variable held constant at `value` (a gauge anchor or a known
+    /// quantity): not estimated, no term of its own; factors on it come in
+    /// later updates.
+    fn add_fixed(&mut self, key: &Bound<'_, PyAny>, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        let key = Key::from(extract_key(key)?);
+        let result = match value_from_py(value)? {
+            Value::Pose2(p) => self.engine.add_fixed(key, p),
+            Value::Pose3(p) => self.engine.add_fixed(key, p),
+            Value::Point2(p) => self.engine.add_fixed(key, p),
+            Value::Point3(p) => self.engine.add_fixed(key, p),
+        };
+        result.map_err(errors::solver)
+    }
+    /// Relinearises every variable and re-eliminates the whole tree (a full
+    /// Gauss-Newton step from the current estimate).
+    fn relinearize_all(&mut self, py: Python<'_>) -> PyResult<()> {
+        let engine = &mut self.engine;
+        let raised = &self.raised;
+        py.detach(|| engine.relinearize_all())
+            .map(|_| ())
+            .map_err(|e| raised.take().unwrap_or_else(|| errors::solver(e)))
+    }
     /// The current estimate (linearisation point moved by the solved step).
     fn estimate(&self, py: Python<'_>) -> PyValues {
         PyValues::from_map(py.detach(|| self.engine.calculate_estimate().to_map()))
+    }
+    /// The estimate of one variable (`Pose2`, `Pose3` or a point), or None
+    /// for an unknown key; cheaper than `estimate()[key]`.
+    fn estimate_of<'py>(
+        &self,
+        py: Python<'py>,
+        key: &Bound<'py, PyAny>,
+    ) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let key = Key::from(extract_key(key)?);
+        let e = &self.engine;
+        let value = e
+            .estimate_of::<Se2, 3>(key)
+            .map(Value::Pose2)
+            .or_else(|| e.estimate_of::<Se3, 6>(key).map(Value::Pose3))
+            .or_else(|| e.estimate_of::<Vector2<f64>, 2>(key).map(Value::Point2))
+            .or_else(|| e.estimate_of::<Vector3<f64>, 3>(key).map(Value::Point3));
+        value.map(|v| value_to_py(py, &v)).transpose()
     }
     /// The cost `0.5 sum r^T Omega r` of every current factor at the estimate.
     fn cost(&self, py: Python<'_>) -> PyResult<f64> {

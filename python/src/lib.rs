@@ -14,9 +14,11 @@ mod arrays;
 mod custom;
 mod errors;
 mod factor;
+mod filter;
 mod geometry;
 mod graph;
 mod isam;
+mod metrics;
 mod noise;
 mod solve;
 mod stream;
@@ -37,6 +39,7 @@ fn _diptych(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<solve::OptimizeResult>()?;
     m.add_class::<isam::Isam2>()?;
     m.add_class::<stream::PyStream>()?;
+    m.add_class::<filter::Filter>()?;
     m.add_function(wrap_pyfunction!(values::key, m)?)?;
     m.add_function(wrap_pyfunction!(graph::load, m)?)?;
     m.add_function(wrap_pyfunction!(graph::read_graph, m)?)?;
@@ -47,6 +50,10 @@ fn _diptych(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(stream::load_stream, m)?)?;
     m.add_function(wrap_pyfunction!(stream::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(stream::compare, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::ate, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::rpe, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::map_error, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::nees, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -157,17 +157,36 @@ pub fn load_stream(
 
 /// Simulates a world (`loop`, `figure8`, `manhattan`) with the simulator's
 /// defaults (a 1 m/s robot at 2 Hz, a 12 m, +-70 degree range-bearing
-/// sensor) and `seed`; `noise_scale` multiplies the motion noise applied.
+/// sensor) and `seed`; `noise_scale` multiplies the motion noise applied,
+/// `measurement_noise_scale` the measurement noise; `clutter_rate` is the
+/// mean number of false detections per look (default 0.2: the simulator's),
+/// `detection_probability` that of detecting a landmark in view. Clutter
+/// has no landmark id, so a stream with clutter needs an association other
+/// than `known` in a `Filter` (the comparison runner drops it under
+/// `known`).
 #[pyfunction]
-#[pyo3(signature = (world="loop", *, seed=1, noise_scale=1.0))]
-pub fn simulate(py: Python<'_>, world: &str, seed: u64, noise_scale: f64) -> PyResult<PyStream> {
+#[pyo3(signature = (world="loop", *, seed=1, noise_scale=1.0, measurement_noise_scale=None, clutter_rate=None, detection_probability=None))]
+pub fn simulate(
+    py: Python<'_>,
+    world: &str,
+    seed: u64,
+    noise_scale: f64,
+    measurement_noise_scale: Option<f64>,
+    clutter_rate: Option<f64>,
+    detection_probability: Option<f64>,
+) -> PyResult<PyStream> {
     let world_config = SimWorld::from_name(world)
         .ok_or_else(|| PyValueError::new_err(format!("no simulated world {world:?}")))?;
+    let defaults = SimConfig::default();
     let config = SimConfig {
         seed,
         noise_scale,
         world: world_config,
-        ..SimConfig::default()
+        measurement_noise_scale: measurement_noise_scale
+            .unwrap_or(defaults.measurement_noise_scale),
+        clutter_rate: clutter_rate.unwrap_or(defaults.clutter_rate),
+        detection_probability: detection_probability.unwrap_or(defaults.detection_probability),
+        ..defaults
     };
     let stream = py
         .detach(|| run_simulator(&config))
