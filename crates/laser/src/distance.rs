@@ -84,30 +84,35 @@ pub(crate) fn squared_cells(
     sq: &mut Vec<f64>,
 ) {
     let (w, h) = (window.bounds.width, window.bounds.height);
-    let limit = cap_cells.max(0.0).ceil() as usize + 1;
+    let limit = cap_cells.max(0.0).ceil() + 1.0;
     sq.clear();
-    sq.resize(w * h, FAR);
-    let mut g = vec![usize::MAX; h];
-    for i in 0..w {
-        let mut last = None;
-        for (j, gj) in g.iter_mut().enumerate() {
-            if window.data[j * w + i] > occupied_above {
-                last = Some(j);
-            }
-            *gj = last.map_or(usize::MAX, |l| j - l);
+    sq.resize(w * h, f64::INFINITY);
+    if w == 0 || h == 0 {
+        return;
+    }
+    // Column distances, in cells, row by row: down from the nearest
+    // obstacle above, then up from the nearest below.
+    let obstacle = |c: f32| c > occupied_above;
+    for (g, &c) in sq[..w].iter_mut().zip(&window.data[..w]) {
+        *g = if obstacle(c) { 0.0 } else { f64::INFINITY };
+    }
+    for j in 1..h {
+        let (above, rest) = sq.split_at_mut(j * w);
+        let prev = &above[(j - 1) * w..];
+        let cells = &window.data[j * w..(j + 1) * w];
+        for ((g, &c), &p) in rest[..w].iter_mut().zip(cells).zip(prev) {
+            *g = if obstacle(c) { 0.0 } else { p + 1.0 };
         }
-        let mut next = None;
-        for j in (0..h).rev() {
-            if window.data[j * w + i] > occupied_above {
-                next = Some(j);
-            }
-            if let Some(n) = next {
-                g[j] = g[j].min(n - j);
-            }
-            if g[j] <= limit {
-                sq[j * w + i] = (g[j] * g[j]) as f64;
-            }
+    }
+    for j in (0..h.saturating_sub(1)).rev() {
+        let (upto, below) = sq.split_at_mut((j + 1) * w);
+        let row = &mut upto[j * w..];
+        for (g, &n) in row.iter_mut().zip(&below[..w]) {
+            *g = g.min(n + 1.0);
         }
+    }
+    for g in sq.iter_mut() {
+        *g = if *g <= limit { *g * *g } else { FAR };
     }
     let (mut v, mut z) = (Vec::new(), Vec::new());
     let mut out = vec![0.0; w];

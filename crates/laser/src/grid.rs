@@ -89,6 +89,11 @@ impl OccupancyGrid {
         self.tile_mut(key).cells[local] = log_odds;
     }
 
+    /// The tile `key`, if held.
+    pub(crate) fn tile(&self, key: TileKey) -> Option<&Tile> {
+        self.tiles.get(&key).map(|t| t.as_ref())
+    }
+
     /// The tile `key` for writing: copied first if another grid shares it,
     /// created unknown if absent.
     pub(crate) fn tile_mut(&mut self, key: TileKey) -> &mut Tile {
@@ -176,13 +181,11 @@ impl OccupancyGrid {
             let ci1 = (u * t + t - 1).min(i1);
             let cj0 = (v * t).max(bounds.j0);
             let cj1 = (v * t + t - 1).min(j1);
+            let span = (ci1 - ci0 + 1) as usize;
             for j in cj0..=cj1 {
-                let src = (j - v * t) as usize * TILE_SIZE;
-                let dst = (j - bounds.j0) as usize * bounds.width;
-                for i in ci0..=ci1 {
-                    window.data[dst + (i - bounds.i0) as usize] =
-                        tile.cells[src + (i - u * t) as usize];
-                }
+                let src = (j - v * t) as usize * TILE_SIZE + (ci0 - u * t) as usize;
+                let dst = (j - bounds.j0) as usize * bounds.width + (ci0 - bounds.i0) as usize;
+                window.data[dst..dst + span].copy_from_slice(&tile.cells[src..src + span]);
             }
         }
     }

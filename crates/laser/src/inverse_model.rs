@@ -189,13 +189,28 @@ impl InverseSensorModel {
             let last = traverse(&origin, &end, res, |c| marks.mark(c, FREE));
             marks.mark(last, if hit { OCCUPIED } else { FREE });
         }
-        // Indexed by mark; written branch-free so the loop vectorises.
+        // Indexed by mark; written branch-free so the loops vectorise.
         let delta = [0.0, self.l_free, self.l_occ, 0.0];
+        let update = |cell: f32, m: u8| {
+            let updated = (cell + delta[usize::from(m & 3)]).clamp(self.l_min, self.l_max);
+            if m == 0 { cell } else { updated }
+        };
         for (key, tile_marks) in marks.keys.iter().zip(marks.marks.chunks_exact(TILE_CELLS)) {
+            // A tile whose cells all stay as they are (clamped already) is
+            // not written, so a grid that shares it keeps sharing it.
+            if let Some(tile) = grid.tile(*key) {
+                let changes = tile
+                    .cells
+                    .iter()
+                    .zip(tile_marks)
+                    .any(|(&cell, &m)| update(cell, m) != cell);
+                if !changes {
+                    continue;
+                }
+            }
             let tile = grid.tile_mut(*key);
             for (cell, &m) in tile.cells.iter_mut().zip(tile_marks) {
-                let updated = (*cell + delta[usize::from(m & 3)]).clamp(self.l_min, self.l_max);
-                *cell = if m == 0 { *cell } else { updated };
+                *cell = update(*cell, m);
             }
         }
         Ok(())

@@ -123,6 +123,43 @@ fn clones_updated_with_one_scan_share_every_untouched_tile() {
 }
 
 #[test]
+fn a_scan_that_changes_no_cell_copies_no_tile() {
+    let res = 0.05;
+    let room = Room::office();
+    let model = InverseSensorModel::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let pose = Se2::new(0.0, 0.0, 0.2);
+    let scan = room.scan(&pose, &laser(), 0.0, &mut rng);
+    let mut base = OccupancyGrid::new(res).unwrap();
+    // Enough repeats of one noiseless scan to clamp every cell it marks.
+    let repeats = (model.l_min / model.l_free)
+        .max(model.l_max / model.l_occ)
+        .ceil() as usize
+        + 1;
+    for _ in 0..repeats {
+        model.integrate(&mut base, &scan, &pose).unwrap();
+    }
+    let n = 10;
+    let mut clones = vec![base.clone(); n];
+    for g in &mut clones {
+        model.integrate(g, &scan, &pose).unwrap();
+    }
+    let entry = diptych_laser::grid::TREE_ENTRY_BYTES;
+    assert_eq!(
+        OccupancyGrid::shared_memory_bytes(clones.iter().chain([&base])),
+        base.memory_bytes() + n * base.tile_count() * entry
+    );
+    // A scan from elsewhere still changes cells, and copies their tiles.
+    let other = Se2::new(0.5, 0.3, -0.4);
+    let scan = room.scan(&other, &laser(), 0.0, &mut rng);
+    model.integrate(&mut clones[0], &scan, &other).unwrap();
+    assert!(
+        OccupancyGrid::shared_memory_bytes(clones.iter().chain([&base]))
+            > base.memory_bytes() + n * base.tile_count() * entry
+    );
+}
+
+#[test]
 fn clamping_no_return_clearing_and_usable_range() {
     let mut geometry = laser();
     geometry.mount = Se2::new(0.0, 0.0, 0.0);

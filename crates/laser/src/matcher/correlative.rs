@@ -59,27 +59,33 @@ impl LookupMap {
         range_max: f64,
         coarse_levels: usize,
     ) -> Self {
+        let mut map = Self::empty(grid.resolution());
+        map.rebuild(grid, bounds, field, range_max, coarse_levels);
+        map
+    }
+
+    /// A map of no cells at `resolution`, m: a buffer for
+    /// [`LookupMap::rebuild`] (or `prepare_for_scan_into`) to fill.
+    pub fn empty(resolution: f64) -> Self {
         let empty = CellBox {
             i0: 0,
             j0: 0,
             width: 0,
             height: 0,
         };
-        let mut map = Self {
+        Self {
             distance: DistanceMap {
-                distances: CellWindow::filled(empty, grid.resolution(), 0.0),
-                max_distance: field.max_distance,
+                distances: CellWindow::filled(empty, resolution, 0.0),
+                max_distance: 0.0,
             },
             levels: Vec::new(),
             used: 0,
             outside: 0.0,
             coarse_outside: 0.0,
-            snapshot: CellWindow::filled(empty, grid.resolution(), 0.0),
+            snapshot: CellWindow::filled(empty, resolution, 0.0),
             squared: Vec::new(),
             rows: Vec::new(),
-        };
-        map.rebuild(grid, bounds, field, range_max, coarse_levels);
-        map
+        }
     }
 
     /// [`LookupMap::build`] into this map's allocations.
@@ -124,6 +130,9 @@ impl LookupMap {
         self.outside = outside;
         self.coarse_outside = fine.iter().copied().fold(outside, f32::max);
         let (w, h) = (bounds.width, bounds.height);
+        if w == 0 || h == 0 {
+            return;
+        }
         for level in 1..=coarse_levels {
             let half = 1usize << (level - 1);
             let (done, rest) = self.levels.split_at_mut(level);
@@ -132,28 +141,25 @@ impl LookupMap {
             // cells past the table.
             let rows = &mut self.rows;
             rows.clear();
-            rows.resize(prev.len(), 0.0);
-            for j in 0..h {
-                for i in 0..w {
-                    let right = if i + half < w {
-                        prev[j * w + i + half]
-                    } else {
-                        outside
-                    };
-                    rows[j * w + i] = prev[j * w + i].max(right);
-                }
+            let inside = w.saturating_sub(half);
+            for src in prev.chunks_exact(w) {
+                rows.extend(
+                    src[..inside]
+                        .iter()
+                        .zip(&src[half..])
+                        .map(|(a, b)| a.max(*b)),
+                );
+                rows.extend(src[inside..].iter().map(|a| a.max(outside)));
             }
             let next = &mut rest[0];
             next.clear();
-            next.resize(prev.len(), 0.0);
             for j in 0..h {
-                for i in 0..w {
-                    let up = if j + half < h {
-                        rows[(j + half) * w + i]
-                    } else {
-                        outside
-                    };
-                    next[j * w + i] = rows[j * w + i].max(up);
+                let here = &rows[j * w..(j + 1) * w];
+                if j + half < h {
+                    let up = &rows[(j + half) * w..(j + half + 1) * w];
+                    next.extend(here.iter().zip(up).map(|(a, b)| a.max(*b)));
+                } else {
+                    next.extend(here.iter().map(|a| a.max(outside)));
                 }
             }
         }
