@@ -150,6 +150,18 @@ pub struct GridslamArgs {
     /// ... or turned this much, rad.
     #[arg(long, default_value_t = 0.5)]
     pub angular_update: f64,
+    /// Divides every scan log-likelihood (neighbouring beams are
+    /// correlated).
+    #[arg(long, default_value_t = 3.0)]
+    pub likelihood_temperature: f64,
+    /// Divides each processed scan's log weight factor before it
+    /// accumulates (flatter weights, fewer resamplings).
+    #[arg(long, default_value_t = 1.0)]
+    pub weight_gain: f64,
+    /// Returns farther than this are left out of matching and weighting
+    /// (they still update the maps), m.
+    #[arg(long, default_value_t = 15.0)]
+    pub match_range: f64,
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

@@ -62,6 +62,9 @@ fn config(args: &GridslamArgs) -> GridFastSlamConfig {
         resolution: args.resolution,
         linear_update: args.linear_update,
         angular_update: args.angular_update,
+        likelihood_temperature: args.likelihood_temperature,
+        weight_gain: args.weight_gain,
+        match_range: args.match_range,
         seed: args.seed,
         ..GridFastSlamConfig::default()
     }

@@ -61,14 +61,25 @@ pub struct GridFastSlamConfig {
     pub resample_threshold: f64,
     /// The resampling scheme.
     pub resampling: ResamplingScheme,
-    /// How scans update a particle's map.
+    /// How scans update a particle's map. The default clamps log-odds to
+    /// `[-2.2, 2.2]` (probabilities 0.1 and 0.9, Cartographer's bounds)
+    /// rather than the inverse model's own `[-5, 5]`: cells settle after a
+    /// few looks and stop changing, and a scan that changes no cell of a
+    /// tile leaves the tile shared with the particle's relatives.
     pub inverse_model: InverseSensorModel,
     /// The observation model of weights and of the improved proposal.
     pub field: LikelihoodField,
-    /// Scan log-likelihoods are divided by this before they weigh a
-    /// particle (GMapping's `ogain`, 3), which smooths the effect of
-    /// correlated beams on resampling.
+    /// Scan log-likelihoods are divided by this wherever they enter (the
+    /// improved proposal's product and every weight): neighbouring beams
+    /// are not independent, so their summed log-likelihood is
+    /// overconfident.
     pub likelihood_temperature: f64,
+    /// Each processed scan's log weight factor is divided by this before it
+    /// accumulates, which flattens the weights that decide resampling
+    /// (GMapping divides its accumulated log weights by `ogain` times the
+    /// particle count when it normalises them: 90 for its defaults, 3 and
+    /// 30 particles); 1 keeps the proposal's weights as they are.
+    pub weight_gain: f64,
     /// The scan matcher of the improved and scan-odometry proposals.
     pub matcher: MatchConfig,
     /// Returns farther than this are left out of matching and weighting, m
@@ -101,8 +112,10 @@ pub struct GridFastSlamConfig {
 impl Default for GridFastSlamConfig {
     /// 30 particles, the improved proposal, 5 cm cells, GMapping's update
     /// triggers (1 m, 0.5 rad), resampling threshold (0.5) and
-    /// likelihood gain (3), 10 samples within 2 standard deviations, the
-    /// laser crate's models and matcher, usable range 30 m.
+    /// likelihood gain (3), weights unflattened (`weight_gain` 1), 10
+    /// samples within 2 standard deviations, the laser crate's models and
+    /// matcher (3 coarse levels), returns within 15 m matched, cells
+    /// clamped to probabilities 0.1 and 0.9, usable range 30 m.
     fn default() -> Self {
         Self {
             particles: 30,
@@ -114,10 +127,13 @@ impl Default for GridFastSlamConfig {
             resampling: ResamplingScheme::Systematic,
             inverse_model: InverseSensorModel {
                 usable_range: Some(30.0),
+                l_min: -2.2,
+                l_max: 2.2,
                 ..InverseSensorModel::default()
             },
             field: LikelihoodField::default(),
             likelihood_temperature: 3.0,
+            weight_gain: 1.0,
             matcher: MatchConfig {
                 coarse_levels: 3,
                 ..MatchConfig::default()
@@ -151,8 +167,8 @@ impl GridFastSlamConfig {
         if !(0.0..=1.0).contains(&self.resample_threshold) {
             return Some("resample_threshold must be in [0, 1]".into());
         }
-        if !positive(self.likelihood_temperature) {
-            return Some("likelihood_temperature must be positive".into());
+        if !positive(self.likelihood_temperature) || !positive(self.weight_gain) {
+            return Some("likelihood_temperature and weight_gain must be positive".into());
         }
         if !positive(self.match_range) {
             return Some("match_range must be positive".into());

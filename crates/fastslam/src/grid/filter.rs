@@ -10,7 +10,7 @@ use diptych_core::{
     Estimate, EstimatorError, LaserScan, OnlineEstimator, ParticleState, SetupError, Step, Stream,
 };
 use diptych_geometry::{LieGroup, Se2};
-use diptych_laser::{OccupancyGrid, match_scan_to_scan};
+use diptych_laser::{LookupMap, OccupancyGrid, match_scan_to_scan};
 use diptych_models::{AnyMotionModel, Control, compound};
 use nalgebra::Matrix3;
 use rayon::prelude::*;
@@ -200,26 +200,29 @@ impl GridFastSlam {
             .particles
             .par_iter()
             .enumerate()
-            .map(|(i, p)| {
-                let mut rng = stream_rng(config.seed, step, i as u64);
-                match config.proposal {
-                    Proposal::Motion => {
-                        proposal::motion(&config, &motion, &p.pose, &p.map, scan, &mut rng)
+            .map_init(
+                || LookupMap::empty(config.resolution),
+                |buffer, (i, p)| {
+                    let mut rng = stream_rng(config.seed, step, i as u64);
+                    match config.proposal {
+                        Proposal::Motion => {
+                            proposal::motion(&config, &motion, &p.pose, &p.map, scan, &mut rng)
+                        }
+                        Proposal::ScanOdometry => proposal::scan_odometry(
+                            &config,
+                            &corrected,
+                            &covariance,
+                            &p.pose,
+                            &p.map,
+                            scan,
+                            &mut rng,
+                        ),
+                        Proposal::Improved => proposal::improved(
+                            &config, &motion, &points, &p.pose, &p.map, scan, buffer, &mut rng,
+                        ),
                     }
-                    Proposal::ScanOdometry => proposal::scan_odometry(
-                        &config,
-                        &corrected,
-                        &covariance,
-                        &p.pose,
-                        &p.map,
-                        scan,
-                        &mut rng,
-                    ),
-                    Proposal::Improved => proposal::improved(
-                        &config, &motion, &points, &p.pose, &p.map, scan, &mut rng,
-                    ),
-                }
-            })
+                },
+            )
             .collect();
         let draws = draws?;
         self.counts.fallbacks += draws.iter().filter(|d| d.fell_back).count();
@@ -230,7 +233,7 @@ impl GridFastSlam {
             .zip(draws.par_iter())
             .try_for_each(|(p, d)| {
                 p.pose = d.pose;
-                p.log_weight += d.log_weight;
+                p.log_weight += d.log_weight / config.weight_gain;
                 p.path = p.path.extended(d.pose, Vec::new());
                 inverse
                     .integrate(&mut p.map, scan, &d.pose)

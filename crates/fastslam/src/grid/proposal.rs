@@ -5,8 +5,8 @@ use super::config::GridFastSlamConfig;
 use diptych_core::LaserScan;
 use diptych_geometry::{LieGroup, Se2};
 use diptych_laser::likelihood::strided_points_in_body;
-use diptych_laser::matcher::prepare_for_scan;
-use diptych_laser::{DistanceMap, OccupancyGrid, match_scan_to_lookup};
+use diptych_laser::matcher::prepare_for_scan_into;
+use diptych_laser::{DistanceMap, LookupMap, OccupancyGrid, match_scan_to_lookup};
 use diptych_models::noise::sample_semidefinite;
 use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::{Rng, RngExt};
@@ -136,6 +136,10 @@ pub(crate) fn scan_odometry<R: Rng>(
 /// Monte Carlo integral `V / K sum_j tau_j` over that interval, `V = (2c)^3
 /// det L`, so that particles whose intervals differ are weighted
 /// consistently.
+///
+/// `lookup` is the buffer the window is prepared in (one per worker, so
+/// that its allocations are reused).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn improved<R: Rng>(
     config: &GridFastSlamConfig,
     motion: &Motion<'_>,
@@ -143,13 +147,13 @@ pub(crate) fn improved<R: Rng>(
     pose: &Se2,
     map: &OccupancyGrid,
     scan: &LaserScan,
+    lookup: &mut LookupMap,
     rng: &mut R,
 ) -> Result<Draw, String> {
     let predicted = pose.compose(&motion.increment);
-    let lookup = prepare_for_scan(map, scan, &predicted, &config.matcher);
-    let matched = lookup
-        .and_then(|l| match_scan_to_lookup(&l, scan, &predicted, &config.matcher).map(|m| (l, m)));
-    let Ok((lookup, matched)) = matched else {
+    let matched = prepare_for_scan_into(lookup, map, scan, &predicted, &config.matcher)
+        .and_then(|()| match_scan_to_lookup(lookup, scan, &predicted, &config.matcher));
+    let Ok(matched) = matched else {
         return fallback(config, motion, pose, map, scan, rng);
     };
     if matched.points == 0
