@@ -106,9 +106,13 @@ pub use resources::{
     PeakMeter, TimeStats, parse_vm_hwm, peak_memory_bytes, reset_peak_memory,
     resident_memory_bytes, time_stats,
 };
-pub use results::{BatchStart, ComparisonResult, NeesOverTime, RunMetrics, RunRecord, RunStatus};
+pub use results::{
+    BatchStart, ComparisonPart, ComparisonResult, NeesOverTime, RunMetrics, RunRecord, RunStatus,
+};
 pub use rpe::{Rpe, RpeDelta, rpe_se2, rpe_se3};
-pub use runner::{CompareConfig, Progress, ProgressEvent, relabel_stream, run_comparison};
+pub use runner::{
+    CompareConfig, Progress, ProgressEvent, merge_parts, relabel_stream, run_comparison, run_part,
+};
 pub use scoring::{EstimateScore, ScoreSettings, pose_times, score_estimate, score_online};
 pub use source::StreamSource;
 

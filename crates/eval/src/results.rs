@@ -318,6 +318,58 @@ pub struct ComparisonResult {
     pub process_peak_memory_bytes: Option<u64>,
 }
 
+/// Some runs of a comparison ([`crate::runner::run_part`]): their records
+/// and what the comparison takes from run 0's stream, so that parts can be
+/// run apart (in other processes, on other machines) and joined
+/// ([`crate::runner::merge_parts`]) into the [`ComparisonResult`] of all
+/// runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ComparisonPart {
+    /// Name of the source.
+    pub source: String,
+    /// The configuration of the whole comparison.
+    pub config: CompareConfig,
+    /// Steps per run.
+    pub steps: usize,
+    /// The first loop closure of run 0, if found.
+    pub loop_closure: Option<LoopClosure>,
+    /// The notes on what run 0's stream cannot give (the notes computed
+    /// over runs are added by the merge).
+    pub stream_notes: Vec<String>,
+    /// Ground truth of run 0.
+    pub truth: Option<GroundTruth>,
+    /// Time of each pose of run 0, s.
+    pub pose_times: Vec<f64>,
+    /// The records of this part's runs, estimators in [`EstimatorKind`]
+    /// order, then runs.
+    pub runs: Vec<RunRecord>,
+}
+
+impl ComparisonPart {
+    /// Whether `other` is a part of the same comparison: everything but the
+    /// records equal.
+    pub fn same_comparison(&self, other: &Self) -> bool {
+        self.source == other.source
+            && self.config == other.config
+            && self.steps == other.steps
+            && self.loop_closure == other.loop_closure
+            && self.stream_notes == other.stream_notes
+            && self.truth == other.truth
+            && self.pose_times == other.pose_times
+    }
+}
+
+/// The [`METRIC_COLUMNS`] that are the machine's rather than the data's and
+/// the seeds': wall-clock times and memory. Everything else a comparison
+/// reports is deterministic for its configuration (without a time limit).
+pub const RESOURCE_COLUMNS: &[&str] = &[
+    "time_mean_s",
+    "time_p99_s",
+    "time_max_s",
+    "time_total_s",
+    "peak_memory_bytes",
+];
+
 /// Mean of the values; `None` when empty.
 fn mean(values: &[f64]) -> Option<f64> {
     (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
@@ -382,6 +434,25 @@ impl ComparisonResult {
                 summary
             })
             .collect()
+    }
+
+    /// The same result without what depends on the machine: the
+    /// [`RESOURCE_COLUMNS`] ([`RunMetrics::time`],
+    /// [`RunMetrics::peak_memory_bytes`]), [`RunRecord::step_seconds`] and
+    /// [`ComparisonResult::process_peak_memory_bytes`] emptied. Without a
+    /// time limit its report files are the same, byte for byte, on any
+    /// machine and however the runs were split; the `seconds` of a run
+    /// stopped at a time limit are kept (a time limit makes the result the
+    /// machine's anyway).
+    pub fn without_resources(&self) -> Self {
+        let mut result = self.clone();
+        result.process_peak_memory_bytes = None;
+        for r in &mut result.runs {
+            r.metrics.time = None;
+            r.metrics.peak_memory_bytes = None;
+            r.step_seconds.clear();
+        }
+        result
     }
 
     /// Mean over runs of one metric column of one estimator.

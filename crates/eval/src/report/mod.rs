@@ -24,7 +24,7 @@ mod table;
 use crate::EvalError;
 #[cfg(feature = "figures")]
 use crate::plots::figures;
-use crate::results::{ComparisonResult, METRIC_COLUMNS};
+use crate::results::{ComparisonResult, METRIC_COLUMNS, MetricColumn, RESOURCE_COLUMNS};
 use crate::runner::{CompareConfig, Progress, run_comparison};
 use crate::source::StreamSource;
 use diptych_datasets::tum::{TimedPose, write_trajectory};
@@ -128,8 +128,23 @@ impl ComparisonResult {
     /// row per estimator and run, then per estimator a `mean` and a
     /// `median` row (in the `run` column). Missing values are empty.
     pub fn to_csv(&self) -> String {
+        self.csv(METRIC_COLUMNS.iter())
+    }
+
+    /// The [`RESOURCE_COLUMNS`] of the metrics as CSV, laid out as
+    /// [`ComparisonResult::to_csv`]: what
+    /// [`ComparisonResult::without_resources`] leaves out.
+    pub fn resources_csv(&self) -> String {
+        self.csv(
+            METRIC_COLUMNS
+                .iter()
+                .filter(|(name, _)| RESOURCE_COLUMNS.contains(name)),
+        )
+    }
+
+    fn csv<'a>(&self, columns: impl Iterator<Item = &'a MetricColumn> + Clone) -> String {
         let mut out = String::from("estimator,run");
-        for (name, _) in METRIC_COLUMNS {
+        for (name, _) in columns.clone() {
             out.push(',');
             out.push_str(name);
         }
@@ -137,7 +152,7 @@ impl ComparisonResult {
         let cell = |v: Option<f64>| v.map_or_else(String::new, |v| format!("{v}"));
         for r in &self.runs {
             out.push_str(&format!("{},{}", r.estimator, r.run));
-            for (_, get) in METRIC_COLUMNS {
+            for (_, get) in columns.clone() {
                 out.push(',');
                 out.push_str(&cell(get(&r.metrics)));
             }
@@ -146,7 +161,7 @@ impl ComparisonResult {
         for s in self.summaries() {
             for (label, values) in [("mean", &s.mean), ("median", &s.median)] {
                 out.push_str(&format!("{},{label}", s.estimator));
-                for (name, _) in METRIC_COLUMNS {
+                for (name, _) in columns.clone() {
                     out.push(',');
                     out.push_str(&cell(values.get(*name).copied()));
                 }
@@ -261,8 +276,9 @@ fn sibling(dir: &Path, tag: &str) -> PathBuf {
     dir.with_file_name(format!(".{name}.{tag}-{}", std::process::id()))
 }
 
-/// Writes `files` into a fresh sibling of `dir`, then renames it onto `dir`.
-fn write_directory(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<(), EvalError> {
+/// Writes `files` into a fresh sibling of `dir`, then renames it onto `dir`;
+/// a file name may hold subdirectories (`cell/metrics.json`).
+pub(crate) fn write_directory(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<(), EvalError> {
     if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| EvalError::io(parent, e))?;
     }
@@ -273,6 +289,9 @@ fn write_directory(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<(), EvalEr
     std::fs::create_dir(&staging).map_err(|e| EvalError::io(&staging, e))?;
     let written = files.iter().try_for_each(|(name, bytes)| {
         let path = staging.join(name);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| EvalError::io(parent, e))?;
+        }
         std::fs::write(&path, bytes).map_err(|e| EvalError::io(path, e))
     });
     if let Err(e) = written {

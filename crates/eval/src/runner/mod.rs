@@ -37,6 +37,10 @@
 //! gives no NEES ([`RunRecord::nees_degenerate`]). Over runs, the NEES at
 //! each pose is averaged over the runs that have one ([`NeesOverTime`]).
 //!
+//! A comparison can be cut by runs: [`run_part`] runs some of them (run
+//! `r` depends on `seed + r` only) and [`merge_parts`] joins parts into the
+//! result of all runs, which [`run_comparison`] is.
+//!
 //! One job per file: `config` (what to run), `progress` (how progress
 //! is shown), `prepare` (each run's stream), `online` (driving an online
 //! estimator, metering its memory), `batch` (the batch smoother's graph
@@ -64,7 +68,7 @@ use crate::EvalError;
 use crate::estimators::{EstimatorKind, EstimatorSettings, online_estimator};
 use crate::loop_closure::find_loop_closure;
 use crate::peak_memory_bytes;
-use crate::results::{ComparisonResult, RunRecord, RunStatus};
+use crate::results::{ComparisonPart, ComparisonResult, RunRecord, RunStatus};
 use crate::scoring::pose_times;
 use crate::source::StreamSource;
 use batch::{run_batch, smoother_error};
@@ -83,7 +87,8 @@ use score::{graph_cost, nees_over_time, score};
 use std::collections::BTreeSet;
 use std::time::Duration;
 
-/// Runs every estimator of `config` on `source`.
+/// Runs every estimator of `config` on `source`: the one part of all runs
+/// ([`run_part`]) made whole ([`merge_parts`]).
 ///
 /// Errors: an invalid configuration or source, an estimator failing on a
 /// step, the smoother failing. Metrics that the data cannot give are `None`
@@ -93,48 +98,112 @@ pub fn run_comparison(
     config: &CompareConfig,
     progress: &Progress,
 ) -> Result<ComparisonResult, EvalError> {
+    let all: Vec<usize> = (0..config.runs).collect();
+    merge_parts(vec![run_part(source, config, &all, progress)?])
+}
+
+/// Runs only the runs `runs` of the comparison (each at most once, each
+/// below [`CompareConfig::runs`]): their records are those the whole
+/// comparison gives, since run `r` depends on `seed + r` alone, and the
+/// part carries what the comparison takes from run 0's stream whichever
+/// runs it holds (run 0's stream is prepared for that). Parts covering
+/// every run once are joined by [`merge_parts`].
+///
+/// Errors: those of [`run_comparison`], and runs out of range or repeated.
+pub fn run_part(
+    source: &StreamSource,
+    config: &CompareConfig,
+    runs: &[usize],
+    progress: &Progress,
+) -> Result<ComparisonPart, EvalError> {
     config.validate()?;
-    let streams: Vec<Stream> = (0..config.runs)
-        .into_par_iter()
-        .map(|r| prepare_stream(source, config, r))
+    let distinct: BTreeSet<usize> = runs.iter().copied().collect();
+    if distinct.len() != runs.len() || distinct.iter().any(|&r| r >= config.runs) {
+        return Err(EvalError::Config(format!(
+            "runs {runs:?}: each at most once and below {}",
+            config.runs
+        )));
+    }
+    let first = prepare_stream(source, config, 0)?;
+    let streams: Vec<Stream> = runs
+        .par_iter()
+        .map(|&r| match r {
+            0 => Ok(first.clone()),
+            _ => prepare_stream(source, config, r),
+        })
         .collect::<Result<_, _>>()?;
-    let first = &streams[0];
     let steps = first.steps.len();
     if streams.iter().any(|s| s.steps.len() != steps) {
         return Err(EvalError::Config("runs differ in number of steps".into()));
     }
-    let loop_closure = find_loop_closure(first, config.loop_min_gap, 3.0);
+    let loop_closure = find_loop_closure(&first, config.loop_min_gap, 3.0);
     let keep = recorded_steps(steps, config.slider_frames, loop_closure.as_ref());
-    let reporter = Reporter::new(progress, config, steps);
+    let reporter = Reporter::new(progress, config, runs.len(), steps);
     let one = |(run, stream): (usize, &Stream)| {
         run_one(stream, config, run, (run == 0).then_some(&keep), &reporter)
     };
     let per_run: Vec<Vec<RunRecord>> = if config.sequential {
-        streams
-            .iter()
-            .enumerate()
+        runs.iter()
+            .copied()
+            .zip(&streams)
             .map(one)
             .collect::<Result<_, _>>()?
     } else {
-        streams
-            .par_iter()
-            .enumerate()
+        runs.par_iter()
+            .copied()
+            .zip(streams.par_iter())
             .map(one)
             .collect::<Result<_, _>>()?
     };
     reporter.finish();
-    let mut runs: Vec<RunRecord> = per_run.into_iter().flatten().collect();
-    runs.sort_by_key(|r| (r.estimator, r.run));
-    let mut result = ComparisonResult {
+    let mut records: Vec<RunRecord> = per_run.into_iter().flatten().collect();
+    records.sort_by_key(|r| (r.estimator, r.run));
+    Ok(ComparisonPart {
         source: source.name(),
         config: config.clone(),
         steps,
         loop_closure,
-        runs,
-        nees: Vec::new(),
-        notes: notes(first, config),
+        stream_notes: notes(&first, config),
         truth: first.truth.clone(),
-        pose_times: pose_times(first),
+        pose_times: pose_times(&first),
+        runs: records,
+    })
+}
+
+/// Joins parts of one comparison ([`run_part`]) into its result: the
+/// records of every (estimator, run) in [`EstimatorKind`] order, then runs,
+/// and what is computed over runs (the NEES over time, the notes) from all
+/// of them, so that the result does not depend on how the runs were split.
+/// [`ComparisonResult::process_peak_memory_bytes`] is this process's.
+///
+/// Errors: no part, parts of different comparisons (source, configuration
+/// or run 0's stream), a run missing or given twice.
+pub fn merge_parts(parts: Vec<ComparisonPart>) -> Result<ComparisonResult, EvalError> {
+    let mut parts = parts.into_iter();
+    let Some(mut whole) = parts.next() else {
+        return Err(EvalError::Config("no part of a comparison to merge".into()));
+    };
+    for part in parts {
+        if !whole.same_comparison(&part) {
+            return Err(EvalError::Config(format!(
+                "parts of different comparisons ({} and {}, or their settings or streams differ)",
+                whole.source, part.source
+            )));
+        }
+        whole.runs.extend(part.runs);
+    }
+    whole.runs.sort_by_key(|r| (r.estimator, r.run));
+    check_runs(&whole)?;
+    let mut result = ComparisonResult {
+        source: whole.source,
+        config: whole.config,
+        steps: whole.steps,
+        loop_closure: whole.loop_closure,
+        runs: whole.runs,
+        nees: Vec::new(),
+        notes: whole.stream_notes,
+        truth: whole.truth,
+        pose_times: whole.pose_times,
         process_peak_memory_bytes: peak_memory_bytes(),
     };
     result.nees = nees_over_time(&result)?;
@@ -143,6 +212,34 @@ pub fn run_comparison(
     result.notes.extend(time_limit_notes(&result));
     result.notes.extend(degenerate_nees_notes(&result));
     Ok(result)
+}
+
+/// Every estimator of the configuration on every run exactly once
+/// (`part.runs` sorted by estimator, then run).
+fn check_runs(part: &ComparisonPart) -> Result<(), EvalError> {
+    let mut estimators = part.config.estimators.clone();
+    estimators.sort();
+    let expected: Vec<(EstimatorKind, usize)> = estimators
+        .iter()
+        .flat_map(|&e| (0..part.config.runs).map(move |r| (e, r)))
+        .collect();
+    let found: Vec<(EstimatorKind, usize)> =
+        part.runs.iter().map(|r| (r.estimator, r.run)).collect();
+    if found == expected {
+        return Ok(());
+    }
+    if let Some(w) = found.windows(2).find(|w| w[0] == w[1]) {
+        let (estimator, run) = w[0];
+        return Err(EvalError::Config(format!(
+            "{estimator} on run {run} given twice"
+        )));
+    }
+    let present: BTreeSet<&(EstimatorKind, usize)> = found.iter().collect();
+    let problem = match expected.iter().find(|k| !present.contains(k)) {
+        Some((estimator, run)) => format!("{estimator} on run {run} missing"),
+        None => "records of estimators or runs outside the configuration".to_string(),
+    };
+    Err(EvalError::Config(problem))
 }
 
 fn run_one(

@@ -133,7 +133,8 @@ pub(super) fn time_limit_notes(result: &ComparisonResult) -> Vec<String> {
         .collect()
 }
 
-/// One note per estimator with degenerate pose covariances.
+/// One note per estimator with degenerate pose covariances, counted over
+/// the steps of its NEES series (one per pose, as its online states).
 pub(super) fn degenerate_nees_notes(result: &ComparisonResult) -> Vec<String> {
     result
         .estimators()
@@ -142,7 +143,7 @@ pub(super) fn degenerate_nees_notes(result: &ComparisonResult) -> Vec<String> {
             let (degenerate, total) = result.records_of(kind).fold((0, 0), |(d, t), r| {
                 (
                     d + r.nees_degenerate.len(),
-                    t + r.online.len().saturating_sub(1),
+                    t + r.nees.len().saturating_sub(1),
                 )
             });
             (degenerate > 0).then(|| {

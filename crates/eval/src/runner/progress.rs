@@ -48,7 +48,13 @@ pub(super) struct Reporter {
 
 impl Reporter {
     #[cfg_attr(not(feature = "progress"), expect(unused_variables))]
-    pub(super) fn new(progress: &Progress, config: &CompareConfig, steps: usize) -> Self {
+    /// Bars over `runs` runs of `steps` steps each.
+    pub(super) fn new(
+        progress: &Progress,
+        config: &CompareConfig,
+        runs: usize,
+        steps: usize,
+    ) -> Self {
         let mut reporter = Self {
             #[cfg(feature = "progress")]
             bars: BTreeMap::new(),
@@ -66,7 +72,7 @@ impl Reporter {
                 .unwrap_or_else(|_| ProgressStyle::default_bar());
                 for &kind in &config.estimators {
                     let per_run = if kind.is_online() { steps } else { 1 };
-                    let bar = multi.add(ProgressBar::new((per_run * config.runs) as u64));
+                    let bar = multi.add(ProgressBar::new((per_run * runs) as u64));
                     bar.set_style(style.clone());
                     bar.set_prefix(kind.name());
                     reporter.bars.insert(kind, bar);
