@@ -27,6 +27,9 @@
 //! report directory ([`report`]: `metrics.json`, `metrics.csv`, TUM
 //! trajectories, SVG and PNG figures, a self-contained `report.html`).
 //!
+//! [`sweep`]: a TOML plan of comparisons, run whole or in shards of
+//! (comparison, run) units anywhere and merged into the same files.
+//!
 //! Cargo features (both off by default, on in the `diptych` command and the
 //! `diptych` facade): `progress`, terminal progress bars of the comparison
 //! ([`Progress`]`::Bars`, indicatif); `figures`, the figures and the HTML
@@ -83,6 +86,7 @@ pub mod rpe;
 pub mod runner;
 pub mod scoring;
 pub mod source;
+pub mod sweep;
 
 pub use align::{AlignmentMode, Similarity, umeyama};
 pub use association::{AssociationAccuracy, association_accuracy};

@@ -39,7 +39,8 @@
 //!
 //! A comparison can be cut by runs: [`run_part`] runs some of them (run
 //! `r` depends on `seed + r` only) and [`merge_parts`] joins parts into the
-//! result of all runs, which [`run_comparison`] is.
+//! result of all runs, which [`run_comparison`] is ([`crate::sweep`] runs
+//! shards of a plan this way).
 //!
 //! One job per file: `config` (what to run), `progress` (how progress
 //! is shown), `prepare` (each run's stream), `online` (driving an online
