@@ -593,3 +593,228 @@ fn gridslam_names_a_malformed_log_and_an_unknown_world() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("corridor-loop"));
 }
+
+/// Two cells (noise scales 1 and 2) of four runs of EKF-SLAM and FastSLAM
+/// 1.0 on the simulated loop.
+const SWEEP_PLAN: &str = "sources = [\"sim:loop\"]
+estimators = [\"ekf\", \"fastslam1\"]
+noise_scales = [1.0, 2.0]
+particles = [5]
+runs = 4
+seed = 3
+";
+
+/// A fresh directory for one sweep test, holding `plan.toml` with `plan`.
+fn sweep_dir(name: &str, plan: &str) -> PathBuf {
+    let dir = scratch(name);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).expect("clear the directory");
+    }
+    std::fs::create_dir_all(&dir).expect("create the directory");
+    std::fs::write(dir.join("plan.toml"), plan).expect("write the plan");
+    dir
+}
+
+fn sweep_ok(args: &[&str]) {
+    let out = diptych(args);
+    assert!(
+        out.status.success(),
+        "diptych {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn sweep_fails(args: &[&str]) -> String {
+    let out = diptych(args);
+    assert!(!out.status.success(), "diptych {args:?} succeeded");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+/// Every file under `dir`, by path relative to it.
+fn files_under(dir: &std::path::Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
+    let mut files = std::collections::BTreeMap::new();
+    let mut pending = vec![dir.to_path_buf()];
+    while let Some(d) = pending.pop() {
+        for entry in std::fs::read_dir(&d).expect("readable directory") {
+            let path = entry.expect("directory entry").path();
+            if path.is_dir() {
+                pending.push(path);
+            } else {
+                let bytes = std::fs::read(&path).expect("readable file");
+                let relative = path.strip_prefix(dir).expect("below dir").to_path_buf();
+                files.insert(relative, bytes);
+            }
+        }
+    }
+    files
+}
+
+fn path_str(path: &std::path::Path) -> &str {
+    path.to_str().expect("utf-8 path")
+}
+
+#[test]
+fn sweep_shards_merge_to_the_unsharded_files_byte_for_byte() {
+    let dir = sweep_dir("sweep-identical", SWEEP_PLAN);
+    let plan = dir.join("plan.toml");
+    let (whole, sharded) = (dir.join("whole"), dir.join("sharded"));
+    sweep_ok(&[
+        "sweep",
+        path_str(&plan),
+        "--out",
+        path_str(&whole),
+        "--quiet",
+    ]);
+    for shard in ["0/3", "1/3", "2/3"] {
+        let args = ["sweep", path_str(&plan), "--shard", shard];
+        sweep_ok(&[&args[..], &["--out", path_str(&sharded), "--quiet"]].concat());
+    }
+    assert!(
+        !sharded.join("merged").exists(),
+        "a shard merged on its own"
+    );
+    sweep_ok(&["sweep", "merge", path_str(&sharded)]);
+    let one = files_under(&whole.join("merged"));
+    let three = files_under(&sharded.join("merged"));
+    assert_eq!(
+        one.keys().collect::<Vec<_>>(),
+        three.keys().collect::<Vec<_>>()
+    );
+    for cell in ["cell-000", "cell-001"] {
+        for file in [
+            "metrics.json",
+            "metrics.csv",
+            "summary.txt",
+            "timing.csv",
+            "ekf.tum",
+        ] {
+            assert!(
+                one.contains_key(&PathBuf::from(cell).join(file)),
+                "{cell}/{file}"
+            );
+        }
+    }
+    let mut compared = 0;
+    for (path, bytes) in &one {
+        if path.file_name().is_some_and(|n| n == "timing.csv") {
+            continue;
+        }
+        assert!(three[path] == *bytes, "{} differs", path.display());
+        compared += 1;
+    }
+    assert!(compared >= 10, "{compared} files compared");
+    let metrics: Value = serde_json::from_slice(&one[&PathBuf::from("cell-001/metrics.json")])
+        .expect("metrics.json is JSON");
+    assert_eq!(metrics["config"]["noise_scale"], 2.0);
+    let runs = metrics["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 8);
+    assert!(runs.iter().all(|r| r["metrics"]["time"].is_null()));
+    let timing =
+        String::from_utf8_lossy(&three[&PathBuf::from("cell-000/timing.csv")]).into_owned();
+    assert!(timing.starts_with("estimator,run,time_mean_s"), "{timing}");
+    let table = String::from_utf8_lossy(&one[&PathBuf::from("sweep.csv")]).into_owned();
+    assert!(
+        table.starts_with("cell,source,association,noise_scale,particles,estimator,run,ate_rmse_m")
+    );
+    assert!(table.contains("\n1,sim:loop,known,2,5,ekf,3,"), "{table}");
+}
+
+#[test]
+fn sweep_refuses_shards_out_of_range() {
+    let dir = sweep_dir("sweep-range", SWEEP_PLAN);
+    let plan = dir.join("plan.toml");
+    let out = dir.join("out");
+    for (shard, says) in [("3/3", "0-based"), ("0/0", "at least 1"), ("1", "I/N")] {
+        let stderr = sweep_fails(&[
+            "sweep",
+            path_str(&plan),
+            "--shard",
+            shard,
+            "--out",
+            path_str(&out),
+        ]);
+        assert!(stderr.contains(says), "{shard}: {stderr}");
+    }
+    assert!(!out.exists(), "a refused shard wrote something");
+}
+
+#[test]
+fn sweep_merge_refuses_missing_duplicated_and_foreign_shards() {
+    let small = "sources = [\"sim:loop\"]\nestimators = [\"ekf\"]\nruns = 3\n";
+    let dir = sweep_dir("sweep-merge-errors", small);
+    std::fs::write(dir.join("other.toml"), format!("{small}seed = 9\n")).expect("write");
+    let (plan, other) = (dir.join("plan.toml"), dir.join("other.toml"));
+    let out = dir.join("out");
+    let shard = |plan: &PathBuf, shard: &str| {
+        sweep_ok(&[
+            "sweep",
+            path_str(plan),
+            "--shard",
+            shard,
+            "--out",
+            path_str(&out),
+            "--quiet",
+        ]);
+    };
+    let merge = || sweep_fails(&["sweep", "merge", path_str(&out)]);
+    let stderr = merge();
+    assert!(stderr.contains(path_str(&out)), "{stderr}");
+    std::fs::create_dir_all(&out).expect("create the directory");
+    let stderr = merge();
+    assert!(stderr.contains("no shard files"), "{stderr}");
+    shard(&plan, "0/3");
+    shard(&plan, "2/3");
+    let stderr = merge();
+    assert!(stderr.contains("missing shard(s) 1/3"), "{stderr}");
+    let copy = out.join("shard-0-of-3-copy.json");
+    std::fs::copy(out.join("shard-0-of-3.json"), &copy).expect("copy");
+    let stderr = merge();
+    assert!(stderr.contains("both shard 0/3"), "{stderr}");
+    std::fs::remove_file(&copy).expect("remove");
+    shard(&other, "1/3");
+    let stderr = merge();
+    assert!(stderr.contains("different plan"), "{stderr}");
+    shard(&plan, "1/3");
+    shard(&plan, "0/2");
+    let stderr = merge();
+    assert!(stderr.contains("split into"), "{stderr}");
+    std::fs::remove_file(out.join("shard-0-of-2.json")).expect("remove");
+    sweep_ok(&["sweep", "merge", path_str(&out)]);
+    assert!(out.join("merged/cell-000/metrics.json").exists());
+}
+
+#[test]
+fn sweep_names_the_plan_file_and_what_is_wrong() {
+    let dir = sweep_dir("sweep-bad-plan", SWEEP_PLAN);
+    let out = dir.join("out");
+    for (plan, says) in [
+        ("sources = [\"sim:loop\"]\nnoise = [2.0]\n", "noise"),
+        ("sources = [\"sim:loop\"]\nruns = 0\n", "runs"),
+        (
+            "sources = [\"sim:loop\"]\nparticles = [5, 5]\n",
+            "particles",
+        ),
+        ("sources = \"sim:loop\n", "sources"),
+        ("estimators = [\"ekf\"]\n", "sources"),
+        (
+            "sources = [\"sim:loop\"]\nestimators = [\"kalman\"]\n",
+            "kalman",
+        ),
+    ] {
+        let path = dir.join("bad-plan.toml");
+        std::fs::write(&path, plan).expect("write");
+        let stderr = sweep_fails(&["sweep", path_str(&path), "--out", path_str(&out)]);
+        assert!(stderr.contains("bad-plan.toml"), "{plan}: {stderr}");
+        assert!(stderr.contains(says), "{plan}: {stderr}");
+    }
+    let path = dir.join("no-source.toml");
+    std::fs::write(
+        &path,
+        "sources = [\"no-such-log.json\"]\nestimators = [\"ekf\"]\nruns = 1\n",
+    )
+    .expect("write");
+    let stderr = sweep_fails(&["sweep", path_str(&path), "--out", path_str(&out), "--quiet"]);
+    assert!(stderr.contains("no-such-log.json"), "{stderr}");
+}

@@ -2,6 +2,7 @@
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use diptych_core::{Association, AssociationError, Exclusion, Gates, Rule};
+use diptych_eval::sweep::Shard;
 use std::path::PathBuf;
 
 /// diptych: a factor-graph smoother and a FastSLAM particle filter, side by side.
@@ -74,6 +75,9 @@ pub enum Command {
     Incremental(IncrementalArgs),
     /// Every estimator on the same step stream: metrics, figures, report.
     Compare(CompareArgs),
+    /// A Monte Carlo study: the comparisons of a plan (TOML), all of them or
+    /// one shard, and `sweep merge DIR` to join the shards.
+    Sweep(SweepArgs),
     /// Grid-based FastSLAM on a laser log: occupancy maps, scan matching,
     /// the improved, scan-odometry or motion proposal.
     Gridslam(GridslamArgs),
@@ -262,6 +266,40 @@ pub struct CompareArgs {
     /// No progress on stderr.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `diptych sweep PLAN --out DIR [--shard I/N]` and `diptych sweep merge DIR`.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct SweepArgs {
+    /// `merge DIR`: join the shard files of DIR into DIR/merged.
+    #[command(subcommand)]
+    pub merge: Option<SweepCommand>,
+    /// The plan (TOML; files it names are relative to its directory).
+    #[arg(required = true)]
+    pub plan: Option<PathBuf>,
+    /// Run only shard I of N, 0-based (0 <= I < N), e.g.
+    /// `$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT`; it writes
+    /// DIR/shard-I-of-N.json. Without it: every run, then the merge.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<Shard>,
+    /// Directory of the shard files and of `merged/`.
+    #[arg(long, value_name = "DIR", required = true)]
+    pub out: Option<PathBuf>,
+    /// No progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The subcommand of `diptych sweep`.
+#[derive(Debug, Subcommand)]
+pub enum SweepCommand {
+    /// Joins the shards in DIR (all of one plan, none missing) into
+    /// DIR/merged: the files one unsharded run gives.
+    Merge {
+        /// The directory of the shard files.
+        dir: PathBuf,
+    },
 }
 
 /// `diptych incremental`.

@@ -12,6 +12,7 @@ mod map;
 mod optimize;
 mod relations;
 mod simulate;
+mod sweep;
 
 use crate::CliError;
 use crate::args::{Cli, Command, DemoArgs};
@@ -44,6 +45,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Gridslam(args) => gridslam::run(&args),
         Command::Map(args) => map::run(&args),
         Command::Compare(args) => compare::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
         Command::Relations {
             trajectory,
             relations,
