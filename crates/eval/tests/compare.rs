@@ -7,8 +7,9 @@ use diptych_datasets::simulator::{LandmarkField, Route, SimConfig, SimWorld, sim
 use diptych_datasets::tum::read_trajectory_file;
 use diptych_eval::loop_closure::LoopClosureEvidence;
 use diptych_eval::{
-    AlignmentMode, BatchStart, CompareConfig, ComparisonResult, EstimatorKind, EvalError, Progress,
-    ProgressEvent, RunStatus, StreamSource, ate_positions, compare, run_comparison,
+    AlignmentMode, BatchStart, CompareConfig, ComparisonPart, ComparisonResult, EstimatorKind,
+    EvalError, Progress, ProgressEvent, RunStatus, StreamSource, ate_positions, compare,
+    merge_parts, run_comparison, run_part,
 };
 use diptych_smoother::{Problem, SolverOptions, optimize};
 use nalgebra::Vector2;
@@ -646,4 +647,38 @@ fn isam2_covariance_is_in_the_right_tangent() {
     // Measured: 2.69, 211 and 106.
     assert!(left > 10.0 * right, "left tangent: {left}");
     assert!(permuted > 10.0 * right, "[theta, x, y]: {permuted}");
+}
+
+#[test]
+fn parts_of_a_comparison_merge_into_the_whole_comparison() {
+    let source = StreamSource::Simulated(small_loop());
+    let config = CompareConfig {
+        runs: 3,
+        ..config(EstimatorKind::ALL.to_vec())
+    };
+    let whole = run_comparison(&source, &config, &Progress::Quiet).expect("comparison runs");
+    let part = |runs: &[usize]| run_part(&source, &config, runs, &Progress::Quiet).expect("runs");
+    let (first, second) = (part(&[2, 0]), part(&[1]));
+    assert!(first.runs.iter().all(|r| r.run != 1));
+    let merged = merge_parts(vec![second.clone(), first.clone()]).expect("parts merge");
+    assert_eq!(merged.without_resources(), whole.without_resources());
+    assert_eq!(
+        merged.without_resources().to_json().expect("JSON"),
+        whole.without_resources().to_json().expect("JSON")
+    );
+
+    let refused = |parts: Vec<ComparisonPart>| match merge_parts(parts) {
+        Err(EvalError::Config(message)) => message,
+        other => panic!("merged: {other:?}"),
+    };
+    assert!(refused(vec![first.clone()]).contains("on run 1 missing"));
+    assert!(refused(vec![first.clone(), second.clone(), second.clone()]).contains("twice"));
+    let other_seed = CompareConfig {
+        seed: 6,
+        ..config.clone()
+    };
+    let foreign = run_part(&source, &other_seed, &[1], &Progress::Quiet).expect("runs");
+    assert!(refused(vec![first, foreign]).contains("different comparisons"));
+    assert!(run_part(&source, &config, &[3], &Progress::Quiet).is_err());
+    assert!(run_part(&source, &config, &[1, 1], &Progress::Quiet).is_err());
 }
