@@ -5,7 +5,7 @@ use crate::CliError;
 use crate::args::{SweepArgs, SweepCommand};
 use diptych_eval::Progress;
 use diptych_eval::sweep::{
-    Cell, Plan, Shard, ShardFile, merge, read_shards, run_shard, write_merged,
+    Cell, Plan, Shard, ShardFile, cell_dir, merge, read_shards, run_shard, write_merged,
 };
 use indicatif::MultiProgress;
 use std::path::Path;
@@ -41,7 +41,9 @@ fn run_plan(
     let announce = |c: usize, cell: &Cell, runs: &[usize]| {
         if !quiet {
             eprintln!(
-                "cell {c} of {cells}: {}, {} association, noise scale {}, {} particles: {} run(s)",
+                "{} ({} of {cells}): {}, {} association, noise scale {}, {} particles: {} run(s)",
+                cell_dir(c),
+                c + 1,
                 cell.source,
                 cell.association,
                 cell.noise_scale,
