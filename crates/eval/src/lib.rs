@@ -27,6 +27,9 @@
 //! report directory ([`report`]: `metrics.json`, `metrics.csv`, TUM
 //! trajectories, SVG and PNG figures, a self-contained `report.html`).
 //!
+//! [`sweep`]: a TOML plan of comparisons, run whole or in shards of
+//! (comparison, run) units anywhere and merged into the same files.
+//!
 //! Cargo features (both off by default, on in the `diptych` command and the
 //! `diptych` facade): `progress`, terminal progress bars of the comparison
 //! ([`Progress`]`::Bars`, indicatif); `figures`, the figures and the HTML
@@ -83,6 +86,7 @@ pub mod rpe;
 pub mod runner;
 pub mod scoring;
 pub mod source;
+pub mod sweep;
 
 pub use align::{AlignmentMode, Similarity, umeyama};
 pub use association::{AssociationAccuracy, association_accuracy};
@@ -106,9 +110,13 @@ pub use resources::{
     PeakMeter, TimeStats, parse_vm_hwm, peak_memory_bytes, reset_peak_memory,
     resident_memory_bytes, time_stats,
 };
-pub use results::{BatchStart, ComparisonResult, NeesOverTime, RunMetrics, RunRecord, RunStatus};
+pub use results::{
+    BatchStart, ComparisonPart, ComparisonResult, NeesOverTime, RunMetrics, RunRecord, RunStatus,
+};
 pub use rpe::{Rpe, RpeDelta, rpe_se2, rpe_se3};
-pub use runner::{CompareConfig, Progress, ProgressEvent, relabel_stream, run_comparison};
+pub use runner::{
+    CompareConfig, Progress, ProgressEvent, merge_parts, relabel_stream, run_comparison, run_part,
+};
 pub use scoring::{EstimateScore, ScoreSettings, pose_times, score_estimate, score_online};
 pub use source::StreamSource;
 
