@@ -18,8 +18,8 @@ from ._diptych import (
 
 
 def names() -> list:
-    """The embedded datasets: dicts with ``name``, ``kind`` (``graph`` or
-    ``stream``) and ``description``."""
+    """The embedded datasets: dicts with ``name``, ``kind`` (``graph``,
+    ``stream`` or ``laser log``) and ``description``."""
     return _embedded_names()
 
 

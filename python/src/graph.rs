@@ -413,8 +413,8 @@ pub fn write_graph(
         .map_err(errors::dataset)
 }
 
-/// The embedded datasets: a list of dicts `name`, `kind` (`graph` or
-/// `stream`), `description`.
+/// The embedded datasets: a list of dicts `name`, `kind` (`graph`,
+/// `stream` or `laser log`), `description`.
 #[pyfunction]
 pub fn embedded_names(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
     diptych_datasets::embedded::list()
@@ -427,6 +427,7 @@ pub fn embedded_names(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
                 match info.kind {
                     diptych_datasets::embedded::EmbeddedKind::Graph => "graph",
                     diptych_datasets::embedded::EmbeddedKind::Stream => "stream",
+                    diptych_datasets::embedded::EmbeddedKind::LaserLog => "laser log",
                 },
             )?;
             d.set_item("description", info.description)?;

@@ -10,6 +10,8 @@ def test_embedded_names_list_graphs_and_streams():
     names = {d["name"]: d["kind"] for d in diptych.datasets.names()}
     assert names["m3500"] == "graph" and names["sphere2500"] == "graph"
     assert "stream" in names.values()
+    laser = [d["name"] for d in diptych.datasets.names() if d["kind"] == "laser log"]
+    assert laser == ["intel"]
 
 
 def test_m3500_has_its_variables_factors_and_arrays(m3500):
