@@ -33,6 +33,7 @@ from ._diptych import (
     Values,
     __version__,
     compare,
+    gridslam,
     key,
     optimize,
 )
@@ -70,6 +71,7 @@ __all__ = [
     "__version__",
     "compare",
     "datasets",
+    "gridslam",
     "key",
     "metrics",
     "optimize",

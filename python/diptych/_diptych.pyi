@@ -349,6 +349,17 @@ def compare(
     config: Optional[Mapping[str, Any]] = None,
     report_dir: Optional[Path] = None,
 ) -> dict[str, Any]: ...
+def gridslam(
+    source: str,
+    *,
+    proposal: str = "improved",
+    particles: int = 30,
+    seed: int = 1,
+    resolution: float = 0.05,
+    linear_update: float = 1.0,
+    angular_update: float = 0.5,
+    relations: Optional[Path] = None,
+) -> dict[str, Any]: ...
 def ate(estimated: ArrayLike, truth: ArrayLike, align: str = "rigid") -> dict[str, Any]: ...
 def rpe(estimated: ArrayLike, truth: ArrayLike, delta: int = 10, distance: Optional[float] = None) -> dict[str, Any]: ...
 def map_error(

@@ -6,8 +6,8 @@
 //! g2o's chi2 is twice this); metres, radians, seconds. Keys are strings, a
 //! letter and an index (`"x3"` a pose, `"l2"` a landmark).
 //!
-//! Every long computation (solves, iSAM2 updates, filters, the comparison
-//! runner) releases the GIL; a Python custom factor takes it back for each
+//! Every long computation (solves, iSAM2 updates, filters, grid FastSLAM,
+//! the comparison runner) releases the GIL; a Python custom factor takes it back for each
 //! evaluation.
 
 mod arrays;
@@ -17,6 +17,7 @@ mod factor;
 mod filter;
 mod geometry;
 mod graph;
+mod grid;
 mod isam;
 mod metrics;
 mod noise;
@@ -50,6 +51,7 @@ fn _diptych(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(stream::load_stream, m)?)?;
     m.add_function(wrap_pyfunction!(stream::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(stream::compare, m)?)?;
+    m.add_function(wrap_pyfunction!(grid::gridslam, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::ate, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::rpe, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::map_error, m)?)?;
