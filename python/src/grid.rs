@@ -5,18 +5,15 @@
 use crate::arrays::rows_to_matrix;
 use crate::errors;
 use crate::stream::json_loads;
-use diptych_core::OnlineEstimator;
 use diptych_datasets::laser_source::{LaserSourceOptions, open_laser};
 use diptych_datasets::relations::read_relations_file;
-use diptych_eval::pose_times;
-use diptych_eval::relations::relations_score;
-use diptych_fastslam::{GridFastSlam, GridFastSlamConfig, Proposal};
+use diptych_eval::{GridSlamRun, run_grid_fastslam};
+use diptych_fastslam::{GridFastSlamConfig, Proposal};
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
-use std::time::Instant;
 
 fn proposal_of(name: &str) -> PyResult<Proposal> {
     match name {
@@ -70,24 +67,16 @@ pub fn gridslam<'py>(
         None => log.relations.clone(),
     };
     let stream = &log.stream;
-    let mut filter = GridFastSlam::new(config).map_err(errors::estimator)?;
-    filter.reset(stream).map_err(errors::estimator)?;
-    let time_s = py
-        .detach(|| {
-            let start = Instant::now();
-            stream
-                .steps
-                .iter()
-                .try_for_each(|s| filter.step(s))
-                .map(|()| start.elapsed().as_secs_f64())
-        })
+    let run = py
+        .detach(|| run_grid_fastslam(stream, config, relations.as_deref(), |_, _| {}))
         .map_err(errors::estimator)?;
-    let estimate = filter.estimate();
-    let times = pose_times(stream);
-    let score = relations
-        .map(|r| relations_score(&times, &estimate.trajectory, &r))
-        .transpose()
-        .map_err(errors::estimator)?;
+    let GridSlamRun {
+        filter,
+        estimate,
+        times,
+        time_s,
+        relations: score,
+    } = run;
     let counts = filter.counts();
     let d = PyDict::new(py);
     let rows: Vec<Vec<f64>> = estimate

@@ -4,16 +4,17 @@ use crate::CliError;
 use crate::args::{GridslamArgs, ProposalChoice};
 use crate::load::load_laser;
 use crate::output::{planar_trajectory, print_json, progress_bar};
-use diptych_core::OnlineEstimator;
 use diptych_datasets::relations::read_relations_file;
 use diptych_datasets::tum::write_trajectory_file;
-use diptych_eval::relations::{RelationsScore, relations_score};
+use diptych_eval::relations::RelationsScore;
 use diptych_eval::results::TrajectoryScore;
-use diptych_eval::{ScoreSettings, peak_memory_bytes, pose_times, score_estimate};
-use diptych_fastslam::{GridFastSlam, GridFastSlamConfig, Proposal};
+use diptych_eval::{
+    GridSlamRun, ScoreSettings, peak_memory_bytes, run_grid_fastslam, score_estimate,
+};
+use diptych_fastslam::{GridFastSlamConfig, Proposal};
 use serde::Serialize;
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// What a run did, how fast and how well.
 #[derive(Serialize)]
@@ -85,17 +86,9 @@ pub fn run(args: &GridslamArgs) -> Result<(), CliError> {
         Some(path) => Some(read_relations_file(path)?),
         None => data.relations.clone(),
     };
-    let mut filter = GridFastSlam::new(config(args)).map_err(|e| CliError::msg(e.to_string()))?;
-    filter
-        .reset(stream)
-        .map_err(|e| CliError::msg(format!("{name}: {e}")))?;
     let bar = progress_bar(stream.steps.len() as u64, "gridslam", args.quiet);
     bar.enable_steady_tick(Duration::from_millis(250));
-    let start = Instant::now();
-    for (k, step) in stream.steps.iter().enumerate() {
-        filter
-            .step(step)
-            .map_err(|e| CliError::msg(format!("{name}: {e}")))?;
+    let run = run_grid_fastslam(stream, config(args), relations.as_deref(), |k, filter| {
         if k % 64 == 0 {
             let counts = filter.counts();
             let neff = filter.effective_sizes().last().copied().unwrap_or(f64::NAN);
@@ -105,15 +98,16 @@ pub fn run(args: &GridslamArgs) -> Result<(), CliError> {
             ));
         }
         bar.set_position(k as u64 + 1);
-    }
-    let time_s = start.elapsed().as_secs_f64();
+    })
+    .map_err(|e| CliError::msg(format!("{name}: {e}")))?;
     bar.finish_and_clear();
-    let estimate = filter.estimate();
-    let times = pose_times(stream);
-    let relations = relations
-        .map(|r| relations_score(&times, &estimate.trajectory, &r))
-        .transpose()
-        .map_err(|e| CliError::msg(format!("{name}: relations: {e}")))?;
+    let GridSlamRun {
+        filter,
+        estimate,
+        times,
+        time_s,
+        relations,
+    } = run;
     let ate = if stream.truth.is_some() {
         score_estimate(
             stream,
