@@ -262,10 +262,7 @@ impl Reader<'_> {
         data: &[u8],
         place: Place,
     ) -> Result<(), DatasetError> {
-        let id = fields
-            .get("conn")
-            .filter(|v| v.len() == 4)
-            .map(|v| u32::from_le_bytes([v[0], v[1], v[2], v[3]]))
+        let id = connection_id(fields)
             .ok_or_else(|| self.error(place, "a connection record without `conn`"))?;
         let topic = fields
             .get("topic")
@@ -298,10 +295,7 @@ impl Reader<'_> {
         data: &[u8],
         place: Place,
     ) -> Result<(), DatasetError> {
-        let id = fields
-            .get("conn")
-            .filter(|v| v.len() == 4)
-            .map(|v| u32::from_le_bytes([v[0], v[1], v[2], v[3]]))
+        let id = connection_id(fields)
             .ok_or_else(|| self.error(place, "a message record without `conn`"))?;
         let topic = self
             .connections
@@ -463,4 +457,12 @@ impl RosBagLog {
             .collect();
         laser_stream(&self.file, scans, &poses, options)
     }
+}
+
+/// A record's `conn` field: its connection id (4 bytes, little-endian).
+fn connection_id(fields: &BTreeMap<&str, &[u8]>) -> Option<u32> {
+    fields
+        .get("conn")
+        .filter(|v| v.len() == 4)
+        .map(|v| u32::from_le_bytes([v[0], v[1], v[2], v[3]]))
 }
