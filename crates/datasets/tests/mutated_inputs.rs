@@ -1,9 +1,19 @@
 //! Valid small files, mutated at random (tokens and lines deleted,
 //! duplicated, swapped or corrupted, random bytes inserted, truncation):
-//! every reader returns `Ok` or `Err` and never panics.
+//! every reader returns `Ok` or `Err` and never panics. The fuzz targets in
+//! `fuzz/` search the same readers' inputs with coverage guidance; these
+//! run in the normal test suite.
 
+use diptych_datasets::carmen::{CarmenReadOptions, CarmenStreamOptions, read_carmen};
+use diptych_datasets::mrclam::{MrclamText, parse_mrclam};
+use diptych_datasets::relations::read_relations;
+use diptych_datasets::stream_embedded::{embedded_stream, mrclam7_robot1_text, victoria_park_text};
+use diptych_datasets::stream_io::{stream_from_json, stream_to_json};
+use diptych_datasets::victoria::{VictoriaParkText, parse_victoria_park};
 use diptych_datasets::{Format, ReadOptions, embedded, read_graph_bytes, tum};
 use proptest::prelude::*;
+use std::io::Read;
+use std::path::Path;
 
 fn head(text: &str, lines: usize) -> String {
     text.lines().take(lines).map(|l| format!("{l}\n")).collect()
@@ -25,6 +35,138 @@ fn seeds() -> Vec<Vec<u8>> {
             .to_vec(),
         b"# t x y z qx qy qz qw\n0 1 2 3 0 0 0 1\n0.5 1 2 3 0.5 0.5 0.5 0.5\n".to_vec(),
     ]
+}
+
+/// The readers of streams and laser logs, each with a small valid input:
+/// a multi-file dataset is its texts joined by NUL bytes, in the order of
+/// its text struct's fields (as the fuzz targets split them).
+#[derive(Clone, Copy, Debug)]
+enum StreamReader {
+    StreamJson,
+    Mrclam,
+    VictoriaPark,
+    Carmen,
+    Relations,
+}
+
+const STREAM_READERS: [StreamReader; 5] = [
+    StreamReader::StreamJson,
+    StreamReader::Mrclam,
+    StreamReader::VictoriaPark,
+    StreamReader::Carmen,
+    StreamReader::Relations,
+];
+
+fn joined(texts: &[(&str, usize)]) -> Vec<u8> {
+    let heads: Vec<String> = texts.iter().map(|&(t, lines)| head(t, lines)).collect();
+    heads.join("\0").into_bytes()
+}
+
+fn stream_seed(reader: StreamReader) -> Vec<u8> {
+    match reader {
+        StreamReader::StreamJson => {
+            let mut stream = embedded_stream("mrclam7-r1")
+                .expect("known")
+                .expect("reads");
+            stream.steps.truncate(20);
+            stream.truth = None;
+            stream_to_json(&stream).expect("json").into_bytes()
+        }
+        StreamReader::Mrclam => {
+            let t = mrclam7_robot1_text();
+            // Ground truth at 100 Hz from 6 s before the first odometry.
+            joined(&[
+                (t.barcodes, 25),
+                (t.landmarks, 25),
+                (t.odometry, 25),
+                (t.measurements, 25),
+                (t.groundtruth, 900),
+            ])
+        }
+        StreamReader::VictoriaPark => {
+            let t = victoria_park_text();
+            // Three scans and their 25 detections.
+            joined(&[
+                (t.controls, 25),
+                (t.scans, 4),
+                (t.observations, 26),
+                (t.gps, 3),
+            ])
+        }
+        StreamReader::Carmen => {
+            let log = embedded::laser_log("intel").expect("embedded");
+            let mut text = String::new();
+            flate2::read::GzDecoder::new(log.bytes)
+                .take(40_000)
+                .read_to_string(&mut text)
+                .expect("gzip");
+            head(&text, 12).into_bytes()
+        }
+        StreamReader::Relations => head(
+            embedded::laser_log("intel").expect("embedded").relations,
+            20,
+        )
+        .into_bytes(),
+    }
+}
+
+fn parts(bytes: &[u8], n: usize) -> Vec<String> {
+    let mut parts: Vec<String> = bytes
+        .split(|&b| b == 0)
+        .map(|p| String::from_utf8_lossy(p).into_owned())
+        .collect();
+    parts.resize(n.max(parts.len()), String::new());
+    parts
+}
+
+/// Runs `reader` on `bytes`, and whatever it reads through the stream's own
+/// validation: whether the input was read and is valid. A panic is the only
+/// failure.
+fn read_stream_input(reader: StreamReader, bytes: &[u8]) -> bool {
+    let label = Path::new("mutated");
+    match reader {
+        StreamReader::StreamJson => stream_from_json(&String::from_utf8_lossy(bytes), label)
+            .is_ok_and(|stream| stream.validate().is_ok()),
+        StreamReader::Mrclam => {
+            let p = parts(bytes, 5);
+            let text = MrclamText {
+                barcodes: &p[0],
+                landmarks: &p[1],
+                odometry: &p[2],
+                measurements: &p[3],
+                groundtruth: &p[4],
+            };
+            parse_mrclam(&text, label, 1).is_ok_and(|read| read.stream.validate().is_ok())
+        }
+        StreamReader::VictoriaPark => {
+            let p = parts(bytes, 4);
+            let text = VictoriaParkText {
+                controls: &p[0],
+                scans: &p[1],
+                observations: &p[2],
+                gps: &p[3],
+            };
+            parse_victoria_park(&text, label).is_ok_and(|stream| stream.validate().is_ok())
+        }
+        StreamReader::Carmen => {
+            read_carmen(bytes, label, &CarmenReadOptions::default()).is_ok_and(|log| {
+                log.to_stream(&CarmenStreamOptions::default())
+                    .is_ok_and(|stream| stream.validate().is_ok())
+            })
+        }
+        StreamReader::Relations => read_relations(&String::from_utf8_lossy(bytes), label)
+            .is_ok_and(|relations| !relations.is_empty()),
+    }
+}
+
+#[test]
+fn every_unmutated_stream_seed_reads() {
+    for reader in STREAM_READERS {
+        assert!(
+            read_stream_input(reader, &stream_seed(reader)),
+            "{reader:?}"
+        );
+    }
 }
 
 const REPLACEMENTS: &[&str] = &[
@@ -148,5 +290,19 @@ proptest! {
             let _ = tum::read_trajectory(s, "mutated".as_ref());
             let _ = Format::detect(s);
         }
+    }
+
+    #[test]
+    fn stream_and_laser_readers_never_panic(
+        reader in 0usize..STREAM_READERS.len(),
+        mutations in prop::collection::vec(mutation(), 1..6),
+    ) {
+        let reader = STREAM_READERS[reader];
+        let mut bytes = stream_seed(reader);
+        for m in &mutations {
+            apply(&mut bytes, m);
+        }
+        // Read or refused are both fine; a panic fails the test.
+        read_stream_input(reader, &bytes);
     }
 }
