@@ -100,7 +100,10 @@ pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};
 pub use error::EvalError;
 pub use estimators::{EstimatorKind, Snapshot, TrackedEstimator};
 pub use grid_slam::{GridSlamRun, run_grid_fastslam};
-pub use loop_closure::{LoopClosure, find_loop_closure};
+pub use loop_closure::{
+    AroundClosure, ClosureBelief, LoopClosure, beliefs_around_closure, closure_belief,
+    find_loop_closure, identified_only,
+};
 pub use map::{LandmarkMatch, MapScore, map_error};
 pub use nees::{
     NeesBand, average_nees_band, nees, pose_nees_se2, pose_nees_se3,
