@@ -705,6 +705,21 @@ fn sweep_shards_merge_to_the_unsharded_files_byte_for_byte() {
         compared += 1;
     }
     assert!(compared >= 10, "{compared} files compared");
+    // The report is among the files compared byte for byte: drawn from the
+    // merged results, a table per cell over its runs, no wall-clock times.
+    let report = String::from_utf8_lossy(&three[&PathBuf::from("report.html")]).into_owned();
+    assert!(
+        report.contains("cell-001: sim:loop, known association, noise scale 2, 5 particles"),
+        "{report}"
+    );
+    assert_eq!(report.matches("<table>").count(), 2, "{report}");
+    assert!(report.contains("<th>estimator</th><th>runs</th><th>ATE m</th>"));
+    assert!(
+        report.contains("<tr><td>ekf</td><td>4</td><td>"),
+        "{report}"
+    );
+    assert!(report.contains(" ± "), "{report}");
+    assert!(!report.contains("ms/step"), "{report}");
     let metrics: Value = serde_json::from_slice(&one[&PathBuf::from("cell-001/metrics.json")])
         .expect("metrics.json is JSON");
     assert_eq!(metrics["config"]["noise_scale"], 2.0);

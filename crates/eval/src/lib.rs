@@ -28,7 +28,8 @@
 //! trajectories, SVG and PNG figures, a self-contained `report.html`).
 //!
 //! [`sweep`]: a TOML plan of comparisons, run whole or in shards of
-//! (comparison, run) units anywhere and merged into the same files.
+//! (comparison, run) units anywhere and merged into the same files and
+//! report.
 //!
 //! Cargo features (both off by default, on in the `diptych` command and the
 //! `diptych` facade): `progress`, terminal progress bars of the comparison

@@ -26,20 +26,27 @@
 //!   and TUM files (run 0), as `diptych compare --report` writes them but of
 //!   the result without the machine's fields
 //!   ([`ComparisonResult::without_resources`]: times and memory left empty),
-//!   and `timing.csv`, those fields ([`ComparisonResult::resources_csv`]).
+//!   and `timing.csv`, those fields ([`ComparisonResult::resources_csv`]);
+//! - `report.html`: one self-contained page, the plan and per cell a table
+//!   of every estimator's metrics over the cell's runs (mean, sample
+//!   standard deviation, minimum and maximum, and the number of runs that
+//!   have the metric), from the same results without the machine's fields
+//!   (the wall-clock times and memory stay in `timing.csv`).
 //!
 //! Every file but the `timing.csv` files is the same byte for byte however
-//! the plan was sharded. Figures and `report.html` are not written (they
-//! need the per-step series that shards do not keep); `diptych compare` on
-//! one cell's source and settings draws them.
+//! the plan was sharded. Figures and the comparison's step-by-step page are
+//! not drawn (they need the per-step series that shards do not keep);
+//! `diptych compare` on one cell's source and settings draws them.
 //!
 //! Plans have no time limit: stopping an estimator by the wall clock would
 //! make the results the machine's.
 
 use crate::EvalError;
 use crate::estimators::EstimatorKind;
-use crate::report::{tum_files, write_directory};
-use crate::results::{ComparisonPart, ComparisonResult};
+use crate::report::{
+    SUMMARY_COLUMNS, SummaryColumn, escape, html_table, page, tum_files, write_directory,
+};
+use crate::results::{ComparisonPart, ComparisonResult, METRIC_COLUMNS};
 use crate::runner::{CompareConfig, Progress, merge_parts, run_part};
 use crate::source::{SIM_PREFIX, StreamSource};
 use diptych_core::{Association, Exclusion, Gates, Rule};
@@ -634,11 +641,17 @@ pub fn write_merged(dir: &Path, merged: &Merged) -> Result<PathBuf, SweepError> 
         path: target.join("plan.toml"),
         message: e.to_string(),
     })?;
+    let cells = merged.plan.cells();
+    let fixed: Vec<ComparisonResult> = merged
+        .results
+        .iter()
+        .map(ComparisonResult::without_resources)
+        .collect();
+    let report = report_html(&merged.plan, &plan, &cells, &fixed);
     let mut files: Vec<(String, Vec<u8>)> = vec![("plan.toml".into(), plan.into_bytes())];
     let mut table = String::new();
-    for (c, (cell, result)) in merged.plan.cells().iter().zip(&merged.results).enumerate() {
+    for (c, ((cell, result), fixed)) in cells.iter().zip(&merged.results).zip(&fixed).enumerate() {
         let name = cell_dir(c);
-        let fixed = result.without_resources();
         let csv = fixed.to_csv();
         let mut lines = csv.lines();
         let header = lines.next().unwrap_or_default();
@@ -667,13 +680,125 @@ pub fn write_merged(dir: &Path, merged: &Merged) -> Result<PathBuf, SweepError> 
             format!("{name}/timing.csv"),
             result.resources_csv().into_bytes(),
         ));
-        for (file, text) in tum_files(&fixed) {
+        for (file, text) in tum_files(fixed) {
             files.push((format!("{name}/{file}"), text.into_bytes()));
         }
     }
     files.push(("sweep.csv".into(), table.into_bytes()));
+    files.push(("report.html".into(), report.into_bytes()));
     write_directory(&target, &files)?;
     Ok(target)
+}
+
+/// One metric of one estimator over a cell's runs, written by the column's
+/// format: `mean ± sd [min, max]` (the sample standard deviation; the mean
+/// alone for one run), then `(k of n runs)` when only `k` of the
+/// estimator's `n` runs have it; `None` when no run has it.
+fn spread(values: &[f64], runs: usize, format: fn(f64) -> String) -> Option<String> {
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let mut text = match n {
+        0 => return None,
+        1 => format(mean),
+        _ => {
+            let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            let (min, max) = values
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(*v), hi.max(*v))
+                });
+            format!(
+                "{} ± {} [{}, {}]",
+                format(mean),
+                format(variance.sqrt()),
+                format(min),
+                format(max)
+            )
+        }
+    };
+    if n < runs {
+        text.push_str(&format!(" ({n} of {runs} runs)"));
+    }
+    Some(text)
+}
+
+/// The table of one cell: a row per estimator (its run count, then each
+/// summary column's [`spread`]); columns no estimator has are left out.
+fn cell_table(result: &ComparisonResult) -> String {
+    let estimators = result.estimators();
+    let values = |estimator, (_, key, _): &SummaryColumn| -> Vec<f64> {
+        let get = METRIC_COLUMNS
+            .iter()
+            .find(|(name, _)| name == key)
+            .map(|(_, get)| *get);
+        get.map_or_else(Vec::new, |get| {
+            result
+                .records_of(estimator)
+                .filter_map(|r| get(&r.metrics))
+                .collect()
+        })
+    };
+    let columns: Vec<&SummaryColumn> = SUMMARY_COLUMNS
+        .iter()
+        .filter(|column| estimators.iter().any(|&e| !values(e, column).is_empty()))
+        .collect();
+    let header: Vec<String> = ["estimator", "runs"]
+        .into_iter()
+        .map(String::from)
+        .chain(columns.iter().map(|(h, _, _)| h.to_string()))
+        .collect();
+    let rows: Vec<Vec<String>> = estimators
+        .iter()
+        .map(|&e| {
+            let runs = result.records_of(e).count();
+            let mut row = vec![e.to_string(), runs.to_string()];
+            row.extend(columns.iter().map(|column| {
+                spread(&values(e, column), runs, column.2).unwrap_or_else(|| "-".into())
+            }));
+            row
+        })
+        .collect();
+    html_table(&header, &rows)
+}
+
+/// `report.html` (see the module documentation) of the cells' results
+/// without the machine's fields, `plan_text` being `plan.toml`.
+fn report_html(
+    plan: &Plan,
+    plan_text: &str,
+    cells: &[Cell],
+    results: &[ComparisonResult],
+) -> String {
+    let mut body = format!(
+        "<p>{} cell(s) of {} run(s) each, seeds {} to {}. Each entry is mean ± sample \
+         standard deviation [minimum, maximum] over the runs. Wall-clock times and memory are \
+         in each cell's <code>timing.csv</code>; every run's values in <code>sweep.csv</code>.</p>\n\
+         <h2>Plan</h2>\n<pre>{}</pre>\n",
+        cells.len(),
+        plan.runs,
+        plan.seed,
+        plan.seed + plan.runs.saturating_sub(1) as u64,
+        escape(plan_text)
+    );
+    for (c, (cell, result)) in cells.iter().zip(results).enumerate() {
+        let dir = cell_dir(c);
+        body.push_str(&format!(
+            "<h2 id=\"{dir}\">{dir}: {}, {} association, noise scale {}, {} particles</h2>\n\
+             <p>{} steps. Files: <a href=\"{dir}/summary.txt\">summary.txt</a>, \
+             <a href=\"{dir}/metrics.csv\">metrics.csv</a>, \
+             <a href=\"{dir}/metrics.json\">metrics.json</a>.</p>\n",
+            escape(&cell.source),
+            cell.association,
+            cell.noise_scale,
+            cell.particles,
+            result.steps
+        ));
+        body.push_str(&cell_table(result));
+        for note in &result.notes {
+            body.push_str(&format!("<p>note: {}</p>\n", escape(note)));
+        }
+    }
+    page("diptych sweep", "", &body)
 }
 
 /// A CSV field, quoted when it holds a comma, a quote or a line break.
@@ -688,6 +813,20 @@ fn csv_field(text: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_spread_is_mean_deviation_and_range_with_the_runs_that_have_it() {
+        let format: fn(f64) -> String = |v| format!("{v:.2}");
+        assert_eq!(
+            spread(&[1.0, 2.0, 3.0], 3, format).as_deref(),
+            Some("2.00 ± 1.00 [1.00, 3.00]")
+        );
+        assert_eq!(
+            spread(&[0.5], 4, format).as_deref(),
+            Some("0.50 (1 of 4 runs)")
+        );
+        assert_eq!(spread(&[], 4, format), None);
+    }
 
     #[test]
     fn shards_are_zero_based_and_checked() {

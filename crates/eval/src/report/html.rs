@@ -8,6 +8,7 @@
 //! the drawing changed, and writes `data-selftest="pass"` (or
 //! `fail: <reason>`) on `<body>`; the browser check of the crate reads it.
 
+use super::page::{escape, page};
 use crate::EvalError;
 use crate::estimators::EstimatorKind;
 use crate::plots::{Figure, GAUSSIAN_PREFERENCE, estimator_hex, position_ellipse};
@@ -49,13 +50,6 @@ struct SliderData {
     right_color: String,
     landmarks: Vec<[f64; 2]>,
     frames: Vec<Frame>,
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
 }
 
 /// The steps shown by the slider: those with particles when a particle
@@ -147,38 +141,32 @@ fn inline_svg(svg: &str) -> &str {
 /// The whole page.
 pub fn report_html(result: &ComparisonResult, figures: &[Figure]) -> Result<String, EvalError> {
     let data = serde_json::to_string(&slider_data(result))?.replace("</", "<\\/");
-    let mut page = String::new();
-    page.push_str(&format!(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>diptych compare: {}</title>\n<style>{STYLE}</style>\n</head>\n<body data-selftest=\"pending\">\n<h1>diptych compare: {}</h1>\n",
-        escape(&result.source),
-        escape(&result.source)
-    ));
-    page.push_str("<h2>Summary</h2>\n<pre id=\"summary\">");
-    page.push_str(&escape(&result.summary_table()));
-    page.push_str(
+    let mut body = String::from("<h2>Summary</h2>\n<pre id=\"summary\">");
+    body.push_str(&escape(&result.summary_table()));
+    body.push_str(
         "</pre>\n<p>Per-run values: <code>metrics.csv</code>, <code>metrics.json</code>.</p>\n",
     );
-    page.push_str(
+    body.push_str(
         "<h2>Step by step</h2>\n<div id=\"slider-box\"><input type=\"range\" id=\"step\" min=\"0\" max=\"0\" value=\"0\"> <span id=\"step-label\"></span></div>\n<div class=\"panels\"><figure><canvas id=\"left\" width=\"480\" height=\"420\"></canvas><figcaption id=\"left-caption\"></figcaption></figure><figure><canvas id=\"right\" width=\"480\" height=\"420\"></canvas><figcaption id=\"right-caption\"></figcaption></figure></div>\n",
     );
-    page.push_str("<h2>Figures</h2>\n");
+    body.push_str("<h2>Figures</h2>\n");
     for f in figures {
-        page.push_str(&format!(
+        body.push_str(&format!(
             "<figure class=\"plot\" id=\"fig-{}\">{}<figcaption>{}</figcaption></figure>\n",
             f.name,
             inline_svg(&f.svg),
             escape(&f.caption)
         ));
     }
-    page.push_str(&format!(
-        "<script type=\"application/json\" id=\"slider-data\">{data}</script>\n<script>{SCRIPT}</script>\n</body>\n</html>\n"
+    body.push_str(&format!(
+        "<script type=\"application/json\" id=\"slider-data\">{data}</script>\n<script>{SCRIPT}</script>\n"
     ));
-    Ok(page)
+    Ok(page(
+        &format!("diptych compare: {}", result.source),
+        "data-selftest=\"pending\"",
+        &body,
+    ))
 }
-
-const STYLE: &str = "body{font-family:sans-serif;margin:1.5em;color:#222}pre{background:#f6f6f6;padding:.8em;overflow-x:auto}\
-.panels{display:flex;flex-wrap:wrap;gap:1em}canvas{border:1px solid #ccc;background:#fff}\
-figure{margin:.5em 0}figure.plot svg{max-width:100%;height:auto}#step{width:480px}";
 
 const SCRIPT: &str = r#"
 (function () {

@@ -19,6 +19,7 @@
 
 #[cfg(feature = "figures")]
 mod html;
+mod page;
 mod table;
 
 use crate::EvalError;
@@ -35,6 +36,8 @@ use std::path::{Path, PathBuf};
 
 #[cfg(feature = "figures")]
 pub use html::report_html;
+pub(crate) use page::{escape, page, table as html_table};
+pub(crate) use table::{COLUMNS as SUMMARY_COLUMNS, Column as SummaryColumn};
 
 /// Runs the comparison and, when `report_dir` is given, writes its report
 /// there. What `diptych compare` calls.

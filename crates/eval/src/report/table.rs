@@ -1,11 +1,12 @@
-//! The summary table printed by `diptych compare`.
+//! The summary table printed by `diptych compare`; its columns (headers,
+//! metrics and formats) are also those of the sweep's `report.html`.
 
 use crate::results::ComparisonResult;
 
 /// A column: header, the summary entry it shows (mean over runs), its format.
-type Column = (&'static str, &'static str, fn(f64) -> String);
+pub(crate) type Column = (&'static str, &'static str, fn(f64) -> String);
 
-const COLUMNS: &[Column] = &[
+pub(crate) const COLUMNS: &[Column] = &[
     ("ATE m", "ate_rmse_m", |v| format!("{v:.3}")),
     ("RPE m", "rpe_trans_rmse_m", |v| format!("{v:.3}")),
     ("RPE rad", "rpe_rot_rmse_rad", |v| format!("{v:.4}")),
