@@ -31,12 +31,17 @@
 //! (comparison, run) units anywhere and merged into the same files and
 //! report.
 //!
+//! [`certification`]: one certified solve of a pose graph (SE-Sync from a
+//! start of the smoother's, or the exact SDP with the feature `sdp`), which
+//! the command line and the Python package share.
+//!
 //! Cargo features (both off by default, on in the `diptych` command and the
 //! `diptych` facade): `progress`, terminal progress bars of the comparison
 //! ([`Progress`]`::Bars`, indicatif); `figures`, the figures and the HTML
 //! page of the report (`plots`, `bitmap`; plotters, png, ab_glyph). Without
-//! them the metrics, the runner and the report's JSON, CSV and TUM files
-//! are all there.
+//! them the metrics, the runner, the report's JSON, CSV and TUM files and
+//! the sweep's tables page are all there. `sdp` (off) adds the exact SDP to
+//! [`certification`] (clarabel, a system OpenBLAS).
 //!
 //! Scoring an estimator's final estimate against the simulator's truth:
 //!
@@ -72,6 +77,7 @@ pub mod association;
 pub mod ate;
 #[cfg(feature = "figures")]
 pub mod bitmap;
+pub mod certification;
 mod error;
 pub mod estimators;
 pub mod grid_slam;
@@ -95,6 +101,9 @@ pub use association::{AssociationAccuracy, association_accuracy};
 pub use ate::{
     Ate, FixPairs, ate_positions, ate_se2, ate_se3, interpolate_se2, pair_fixes_by_interpolation,
     pair_with_truth,
+};
+pub use certification::{
+    Certification, CertificationError, CertifyFigures, CertifyInit, CertifyMethod, certify_graph,
 };
 pub use diptych_core::association::{Assignment, hungarian};
 pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};

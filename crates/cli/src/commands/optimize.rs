@@ -7,6 +7,7 @@ use crate::load::{load, source_options};
 use crate::output::print_json;
 use diptych_datasets::format::{Format, write_graph};
 use diptych_datasets::tum::{trajectory_from_graph, write_trajectory_file};
+use diptych_eval::{Certification, CertifyMethod};
 use diptych_smoother::init::{InitStrategy, initialise};
 use diptych_smoother::marginals::marginal_covariances;
 use diptych_smoother::{
@@ -86,7 +87,13 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
         .map_err(|e| CliError::msg(e.to_string()))?;
     let init_start = Instant::now();
     let (values, chosen) = if matches!(args.init, InitChoice::Certified) {
-        let (_, report, values) = certified(&graph, CertifyInit::Chordal, 0, args.quiet)?;
+        let Certification { report, values, .. } = certified(
+            &graph,
+            CertifyMethod::Staircase,
+            CertifyInit::Chordal,
+            0,
+            args.quiet,
+        )?;
         if !args.quiet {
             eprintln!(
                 "certified start: SE-Sync cost {:.9e}, relative suboptimality bound {:.2e}",
