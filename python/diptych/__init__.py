@@ -1,6 +1,6 @@
 """diptych: factor-graph smoothing (Gauss-Newton, Levenberg-Marquardt,
-Dogleg, iSAM2), FastSLAM and EKF-SLAM side by side, on the same models and
-datasets.
+Dogleg, iSAM2), certification after SE-Sync, FastSLAM and EKF-SLAM side
+by side, on the same models and datasets.
 
 Conventions: poses are ``world_from_body``; SE2 tangent ``[x, y, theta]``,
 SE3 tangent ``[omega, v]``; perturbations on the right (``x * Exp(d)``);
@@ -32,6 +32,7 @@ from ._diptych import (
     Stream,
     Values,
     __version__,
+    certify,
     compare,
     gridslam,
     key,
@@ -69,6 +70,7 @@ __all__ = [
     "Values",
     "X",
     "__version__",
+    "certify",
     "compare",
     "datasets",
     "gridslam",

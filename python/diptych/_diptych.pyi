@@ -290,6 +290,17 @@ class Filter:
     def steps_done(self) -> int: ...
     def estimate(self) -> dict[str, Any]: ...
 
+def certify(
+    graph: Graph,
+    values: Optional[Values] = None,
+    *,
+    method: str = "staircase",
+    init: Optional[str] = None,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """SE-Sync's certified optimum of a pose graph: the fields of
+    ``diptych certify --json`` plus ``certified`` (bool) and ``values``.
+    ``method="sdp"`` needs a build with the cargo feature ``sdp``."""
 def key(kind: str, index: int) -> str: ...
 def load(
     name: str,

@@ -6,11 +6,12 @@
 //! g2o's chi2 is twice this); metres, radians, seconds. Keys are strings, a
 //! letter and an index (`"x3"` a pose, `"l2"` a landmark).
 //!
-//! Every long computation (solves, iSAM2 updates, filters, grid FastSLAM,
-//! the comparison runner) releases the GIL; a Python custom factor takes it back for each
+//! Every long computation (solves, certification, iSAM2 updates, filters,
+//! grid FastSLAM, the comparison runner) releases the GIL; a Python custom factor takes it back for each
 //! evaluation.
 
 mod arrays;
+mod certify;
 mod custom;
 mod errors;
 mod factor;
@@ -48,6 +49,7 @@ fn _diptych(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(graph::write_graph, m)?)?;
     m.add_function(wrap_pyfunction!(graph::embedded_names, m)?)?;
     m.add_function(wrap_pyfunction!(solve::optimize, m)?)?;
+    m.add_function(wrap_pyfunction!(certify::certify, m)?)?;
     m.add_function(wrap_pyfunction!(stream::load_stream, m)?)?;
     m.add_function(wrap_pyfunction!(stream::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(stream::compare, m)?)?;
