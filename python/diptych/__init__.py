@@ -1,6 +1,6 @@
 """diptych: factor-graph smoothing (Gauss-Newton, Levenberg-Marquardt,
-Dogleg, iSAM2), certification after SE-Sync, FastSLAM and EKF-SLAM side
-by side, on the same models and datasets.
+Dogleg, iSAM2), certification after SE-Sync, FastSLAM (landmark and grid)
+and EKF-SLAM side by side, on the same models and datasets.
 
 Conventions: poses are ``world_from_body``; SE2 tangent ``[x, y, theta]``,
 SE3 tangent ``[omega, v]``; perturbations on the right (``x * Exp(d)``);
@@ -23,6 +23,7 @@ from ._diptych import (
     Factor,
     Filter,
     Graph,
+    GridFastSlam,
     Isam2,
     Noise,
     OptimizeResult,
@@ -59,6 +60,7 @@ __all__ = [
     "Factor",
     "Filter",
     "Graph",
+    "GridFastSlam",
     "Isam2",
     "L",
     "Noise",

@@ -290,6 +290,40 @@ class Filter:
     def steps_done(self) -> int: ...
     def estimate(self) -> dict[str, Any]: ...
 
+class GridFastSlam:
+    """Grid FastSLAM over a laser log step by step, with the settings of
+    ``gridslam`` (which it repeats bit for bit over the whole log)."""
+    def __init__(
+        self,
+        source: str,
+        *,
+        proposal: str = "improved",
+        particles: int = 30,
+        seed: int = 1,
+        resolution: float = 0.05,
+        linear_update: float = 1.0,
+        angular_update: float = 0.5,
+    ) -> None: ...
+    def reset(self, source: Optional[str] = None) -> None:
+        """Starts again, on ``source`` when given."""
+    def step(self, count: int = 1) -> int:
+        """Feeds the next ``count`` steps; returns the steps fed so far."""
+    def run(self) -> int:
+        """Feeds every remaining step; returns the steps fed."""
+    @property
+    def steps_done(self) -> int: ...
+    @property
+    def steps(self) -> int: ...
+    def estimate(self) -> dict[str, Any]:
+        """``trajectory`` (n x 3, n = steps_done + 1), ``times``,
+        ``pose_covariance``, ``particle_weights``, ``particle_poses``."""
+    def particles(self) -> dict[str, FloatArray]:
+        """``poses`` (k x 3 ``[x, y, theta]``) and ``weights`` (k, summing to 1)."""
+    def best_map(self) -> dict[str, Any]:
+        """The best particle's ``log_odds`` (rows along y), ``origin``, ``resolution``."""
+    def counts(self) -> dict[str, int]:
+        """``steps``, ``scans``, ``processed_scans``, ``resamplings``, ``fallbacks``."""
+
 def certify(
     graph: Graph,
     values: Optional[Values] = None,

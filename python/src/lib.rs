@@ -42,6 +42,7 @@ fn _diptych(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<isam::Isam2>()?;
     m.add_class::<stream::PyStream>()?;
     m.add_class::<filter::Filter>()?;
+    m.add_class::<grid::PyGridFastSlam>()?;
     m.add_function(wrap_pyfunction!(values::key, m)?)?;
     m.add_function(wrap_pyfunction!(graph::load, m)?)?;
     m.add_function(wrap_pyfunction!(graph::read_graph, m)?)?;

@@ -25,9 +25,29 @@ pub struct GridSlamRun {
     pub relations: Option<RelationsScore>,
 }
 
-/// Runs grid FastSLAM with `config` over `stream`, calling `on_step` after
-/// each step with its index and the filter, and scores the final
-/// trajectory against `relations`.
+/// A grid FastSLAM filter with `config`, reset on `stream` and ready for
+/// its first step: how [`run_grid_fastslam`] and a caller that steps the
+/// filter itself (the Python package's `GridFastSlam`) start, so that both
+/// give the same particles step for step.
+///
+/// Errors: invalid settings or stream ([`EvalError::EstimatorSetup`]).
+pub fn start_grid_fastslam(
+    stream: &Stream,
+    config: GridFastSlamConfig,
+) -> Result<GridFastSlam, EvalError> {
+    let setup = |message: String| EvalError::EstimatorSetup {
+        estimator: format!("gridslam-{}", config.proposal.name()),
+        message,
+    };
+    let mut filter = GridFastSlam::new(config).map_err(|e| setup(e.to_string()))?;
+    filter.reset(stream).map_err(|e| setup(e.to_string()))?;
+    Ok(filter)
+}
+
+/// Runs grid FastSLAM with `config` over `stream` (started by
+/// [`start_grid_fastslam`]), calling `on_step` after each step with its
+/// index and the filter, and scores the final trajectory against
+/// `relations`.
 ///
 /// Errors: invalid settings or stream ([`EvalError::EstimatorSetup`]), a
 /// step the filter rejects, relations the trajectory cannot be scored on.
@@ -37,12 +57,7 @@ pub fn run_grid_fastslam(
     relations: Option<&[Relation]>,
     mut on_step: impl FnMut(usize, &GridFastSlam),
 ) -> Result<GridSlamRun, EvalError> {
-    let setup = |message: String| EvalError::EstimatorSetup {
-        estimator: format!("gridslam-{}", config.proposal.name()),
-        message,
-    };
-    let mut filter = GridFastSlam::new(config).map_err(|e| setup(e.to_string()))?;
-    filter.reset(stream).map_err(|e| setup(e.to_string()))?;
+    let mut filter = start_grid_fastslam(stream, config)?;
     let start = Instant::now();
     for (k, step) in stream.steps.iter().enumerate() {
         filter.step(step)?;

@@ -109,7 +109,7 @@ pub use diptych_core::association::{Assignment, hungarian};
 pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};
 pub use error::EvalError;
 pub use estimators::{EstimatorKind, Snapshot, TrackedEstimator};
-pub use grid_slam::{GridSlamRun, run_grid_fastslam};
+pub use grid_slam::{GridSlamRun, run_grid_fastslam, start_grid_fastslam};
 pub use loop_closure::{LoopClosure, find_loop_closure};
 pub use map::{LandmarkMatch, MapScore, map_error};
 pub use nees::{
