@@ -307,7 +307,8 @@ pub struct SweepArgs {
 #[derive(Debug, Subcommand)]
 pub enum SweepCommand {
     /// Joins the shards in DIR (all of one plan, none missing) into
-    /// DIR/merged: the files one unsharded run gives.
+    /// DIR/merged: the files one unsharded run gives (metrics, TUM files,
+    /// sweep.csv and report.html).
     Merge {
         /// The directory of the shard files.
         dir: PathBuf,

@@ -77,6 +77,7 @@ fn run_plan(
         let merged = merge(vec![(path, again)]).map_err(failed)?;
         let dir = write_merged(out, &merged).map_err(failed)?;
         outln!("merged {cells} cell(s): {}", dir.display());
+        outln!("report: {}", dir.join("report.html").display());
     }
     Ok(())
 }
@@ -91,5 +92,6 @@ fn merge_dir(dir: &Path) -> Result<(), CliError> {
         merged.results.len(),
         target.display()
     );
+    outln!("report: {}", target.join("report.html").display());
     Ok(())
 }
