@@ -19,6 +19,7 @@ pub mod grid;
 pub mod inverse_model;
 pub mod likelihood;
 pub mod matcher;
+pub mod motion_filter;
 pub mod output;
 pub mod raycast;
 pub mod tile;
@@ -33,5 +34,6 @@ pub use matcher::{
     LookupMap, MatchConfig, MatchResult, match_scan_to_lookup, match_scan_to_map,
     match_scan_to_scan, prepare_for_scan, prepare_for_scan_into,
 };
+pub use motion_filter::MotionFilter;
 pub use output::{CellState, MapImage, read_map_server, write_map_server, write_png};
 pub use window::{CellBox, CellWindow};

@@ -10,7 +10,7 @@ use diptych_core::{
     Estimate, EstimatorError, LaserScan, OnlineEstimator, ParticleState, SetupError, Step, Stream,
 };
 use diptych_geometry::{LieGroup, Se2};
-use diptych_laser::{LookupMap, OccupancyGrid, match_scan_to_scan};
+use diptych_laser::{LookupMap, MotionFilter, OccupancyGrid, match_scan_to_scan};
 use diptych_models::{AnyMotionModel, Control, compound};
 use nalgebra::Matrix3;
 use rayon::prelude::*;
@@ -146,11 +146,11 @@ impl GridFastSlam {
     fn triggered(&self) -> bool {
         use diptych_models::MotionModel;
         let origin = Se2::identity();
-        let (travelled, turned) = self.pending.iter().fold((0.0, 0.0), |(d, a), u| {
-            let step = self.motion.predict(&origin, u);
-            (d + step.translation.norm(), a + step.theta().abs())
-        });
-        travelled >= self.config.linear_update || turned >= self.config.angular_update
+        let mut filter = MotionFilter::new(self.config.linear_update, self.config.angular_update);
+        for u in &self.pending {
+            filter.push(&self.motion.predict(&origin, u));
+        }
+        filter.reached()
     }
 
     /// Integrates the first scan at the common pose: every particle starts
