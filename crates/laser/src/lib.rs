@@ -18,6 +18,8 @@ pub mod error;
 pub mod grid;
 pub mod inverse_model;
 pub mod likelihood;
+pub mod local_slam;
+pub mod loop_closure;
 pub mod matcher;
 pub mod motion_filter;
 pub mod output;
@@ -30,6 +32,8 @@ pub use error::LaserError;
 pub use grid::{Cell, OccupancyGrid};
 pub use inverse_model::{InverseSensorModel, NoReturn};
 pub use likelihood::{EndPointModel, LikelihoodField};
+pub use local_slam::{LocalNode, LocalSlam, LocalSlamConfig, RelativeConstraint, Submap};
+pub use loop_closure::{ClosureMatch, LoopClosureConfig, search_submap};
 pub use matcher::{
     LookupMap, MatchConfig, MatchResult, match_scan_to_lookup, match_scan_to_map,
     match_scan_to_scan, prepare_for_scan, prepare_for_scan_into,
