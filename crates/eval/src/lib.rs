@@ -74,6 +74,7 @@ pub mod bitmap;
 mod error;
 pub mod estimators;
 pub mod grid_slam;
+pub mod laser_slam;
 pub mod loop_closure;
 pub mod map;
 pub mod nees;
@@ -100,6 +101,7 @@ pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};
 pub use error::EvalError;
 pub use estimators::{EstimatorKind, Snapshot, TrackedEstimator};
 pub use grid_slam::{GridSlamRun, run_grid_fastslam};
+pub use laser_slam::{LaserSlamRun, run_laser_pose_graph};
 pub use loop_closure::{LoopClosure, find_loop_closure};
 pub use map::{LandmarkMatch, MapScore, map_error};
 pub use nees::{

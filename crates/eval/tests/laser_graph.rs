@@ -1,0 +1,124 @@
+//! The laser pose graph on the simulated corridor loop (58 m round a
+//! block, odometry noise three times the declared one), scored by the
+//! relations metric against relations from the true poses and by ATE:
+//! it closes the loop (with either back end), beats scan-matching
+//! odometry alone, and a false closure added by hand is down-weighted.
+
+use diptych_core::{OnlineEstimator, Stream};
+use diptych_datasets::laser_simulator::{
+    LaserSimConfig, LaserWorld, simulate_laser, truth_relations,
+};
+use diptych_eval::{
+    ScoreSettings, pose_times, relations_score, run_laser_pose_graph, score_estimate,
+};
+use diptych_geometry::Se2;
+use diptych_laser::RelativeConstraint;
+use diptych_laser_graph::{Backend, LaserPoseGraph, LaserPoseGraphConfig};
+use nalgebra::Matrix3;
+
+fn corridor(seed: u64) -> Stream {
+    let config = LaserSimConfig {
+        seed,
+        noise_scale: 3.0,
+        ..LaserSimConfig::default()
+    };
+    simulate_laser(&LaserWorld::corridor_loop(), &config).expect("simulates")
+}
+
+/// Mean absolute translational relations error (m) over the relations
+/// spanning at least 60 s (the revisits of the loop).
+fn loop_error(stream: &Stream, trajectory: &[Se2]) -> f64 {
+    let mut relations = truth_relations(stream, 60.0, 1.0);
+    relations.retain(|r| r.t2 - r.t1 >= 60.0);
+    assert!(relations.len() > 20, "{} loop relations", relations.len());
+    relations_score(&pose_times(stream), trajectory, &relations)
+        .expect("scores")
+        .abs_translation_m
+        .mean
+}
+
+fn ate(stream: &Stream, trajectory: &[Se2]) -> f64 {
+    score_estimate(stream, trajectory, &[], None, &ScoreSettings::default())
+        .expect("scores")
+        .ate
+        .expect("true poses")
+        .rmse
+}
+
+#[test]
+fn the_pose_graph_closes_the_loop_and_beats_scan_matching_alone() {
+    let stream = corridor(3);
+    for backend in [Backend::Isam2, Backend::Batch] {
+        let config = LaserPoseGraphConfig {
+            backend,
+            ..LaserPoseGraphConfig::default()
+        };
+        let run = run_laser_pose_graph(&stream, config, None, |_, _| {}).expect("runs");
+        let counts = run.graph.counts();
+        let graph = loop_error(&stream, &run.estimate.trajectory);
+        let local = loop_error(&stream, &run.graph.local_trajectory());
+        let (graph_ate, local_ate) = (
+            ate(&stream, &run.estimate.trajectory),
+            ate(&stream, &run.graph.local_trajectory()),
+        );
+        let name = backend.name();
+        assert!(counts.closures_accepted >= 3, "{name}: {counts:?}");
+        assert_eq!(counts.closures_downweighted, 0, "{name}: {counts:?}");
+        assert!(graph < 0.1, "{name}: loop error {graph} m, local {local} m");
+        assert!(
+            graph < 0.5 * local,
+            "{name}: loop error {graph} m, local {local} m"
+        );
+        assert!(
+            graph_ate < 0.1,
+            "{name}: ATE {graph_ate} m, local {local_ate} m"
+        );
+        assert!(
+            graph_ate < local_ate,
+            "{name}: ATE {graph_ate} m, local {local_ate} m"
+        );
+        assert_eq!(run.estimate.trajectory.len(), stream.steps.len() + 1);
+    }
+}
+
+#[test]
+fn a_false_loop_closure_is_down_weighted() {
+    let stream = corridor(3);
+    let mut graph = LaserPoseGraph::new(LaserPoseGraphConfig::default()).expect("config");
+    graph.reset(&stream).expect("laser stream");
+    let half = stream.steps.len() / 2;
+    for step in &stream.steps[..half] {
+        graph.step(step).expect("step");
+    }
+    // Two nodes far apart on the route said, confidently, to be 0.5 m
+    // apart.
+    let n = graph.counts().nodes;
+    let false_closure = RelativeConstraint {
+        measured: Se2::new(0.5, 0.0, 0.0),
+        covariance: Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            0.05f64.powi(2),
+            0.05f64.powi(2),
+            0.02f64.powi(2),
+        )),
+    };
+    graph
+        .add_closure(n / 4, n - 1, false_closure)
+        .expect("adds");
+    for step in &stream.steps[half..] {
+        graph.step(step).expect("step");
+    }
+    graph.finish().expect("solves");
+    let counts = graph.counts();
+    assert!(counts.closures_downweighted >= 1, "{counts:?}");
+    let injected = graph
+        .closures()
+        .iter()
+        .find(|c| c.mean_log_likelihood.is_nan())
+        .expect("the injected closure");
+    assert!(injected.weight < 0.01, "weight {}", injected.weight);
+    let trajectory = graph.estimate().trajectory;
+    let error = loop_error(&stream, &trajectory);
+    let ate = ate(&stream, &trajectory);
+    assert!(error < 0.1, "loop error {error} m");
+    assert!(ate < 0.1, "ATE {ate} m");
+}

@@ -1,0 +1,697 @@
+//! Laser pose-graph SLAM: the smoothing answer to a laser log, beside grid
+//! FastSLAM's filtering one.
+//!
+//! The front end is `diptych-laser`'s local SLAM (nodes at scans that pass
+//! the motion filter, each matched to a submap, a relative-pose constraint
+//! from the previous node) and its loop-closure search (a node's scan
+//! matched to a finished submap by branch and bound within a window set by
+//! the back end's uncertainty). The back end is `diptych-smoother`: one
+//! SE2 variable `X(i)` per node, node 0 held fixed at its pose; the local
+//! constraints as plain between factors and the loop closures as between
+//! factors under a robust kernel ([`LaserPoseGraphConfig::kernel`]), so one
+//! false closure bends the graph little. With [`Backend::Isam2`] the graph
+//! is kept solved online by iSAM2 (one update per node, one more for the
+//! node's closures), and the window of a closure search is the
+//! `LoopClosureConfig::sigmas`-sigma box of iSAM2's marginal covariance of
+//! the node; with [`Backend::Batch`] nothing is solved until
+//! [`LaserPoseGraph::finish`], node poses in between are the front end's
+//! chained ones, and the window is the fixed one (the fallback of
+//! `LoopClosureConfig::window`). Both end with a Levenberg-Marquardt solve
+//! of the whole graph in `finish`.
+//!
+//! Every step's pose is its node's (the last node at or before the step)
+//! composed with the raw odometry since, as grid FastSLAM interpolates
+//! between processed scans.
+//!
+//! Frames: node poses are `world_from_body`, the world frame being the
+//! stream's (node 0 starts at the stream's initial pose composed with the
+//! odometry before the first scan). Tangent `[x, y, theta]`; m, rad, s.
+//!
+//! A separate crate: it composes two estimator-level crates (`laser`, the
+//! grid half, and `smoother`), which stay independent of each other, as
+//! `fastslam` stays independent of the smoother.
+
+use diptych_core::{
+    Estimate, EstimatorError, LaserScan, OnlineEstimator, SetupError, Step, Stream,
+};
+use diptych_geometry::{LieGroup, Se2};
+use diptych_laser::{
+    LocalSlam, LocalSlamConfig, LoopClosureConfig, OccupancyGrid, RelativeConstraint, search_submap,
+};
+use diptych_models::{AnyMotionModel, Gaussian, MotionModel};
+use diptych_smoother::factors::Between;
+use diptych_smoother::isam2::{Isam2, Isam2Params};
+use diptych_smoother::{
+    BinaryFactor, GraphFactor, Problem, RobustKernel, SolveReport, SolverOptions, Values, X,
+    optimize,
+};
+use nalgebra::Matrix3;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// How the graph is solved.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Backend {
+    /// iSAM2 after every node, loop-closure windows from its marginals,
+    /// and a batch solve at the end.
+    #[default]
+    Isam2,
+    /// Only a batch solve at the end; fixed loop-closure windows.
+    Batch,
+}
+
+impl Backend {
+    /// The name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Isam2 => "isam2",
+            Backend::Batch => "batch",
+        }
+    }
+}
+
+/// Settings of [`LaserPoseGraph`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LaserPoseGraphConfig {
+    /// The front end.
+    pub local: LocalSlamConfig,
+    /// The loop-closure search.
+    pub closure: LoopClosureConfig,
+    /// How the graph is solved.
+    pub backend: Backend,
+    /// The kernel of the loop-closure factors.
+    pub kernel: RobustKernel,
+    /// iSAM2's settings ([`Backend::Isam2`]).
+    pub isam2: Isam2Params,
+    /// Finished submaps searched per node, those whose centre is nearest
+    /// the node's predicted position first.
+    pub max_candidates: usize,
+    /// A submap is searched only from nodes at least this many nodes after
+    /// its last one (nearer ones are local SLAM's business).
+    pub min_separation: usize,
+    /// Search for closures at every this-many-th node (1: every node).
+    pub closure_every: usize,
+    /// A closure whose kernel weight at the final solution is below this
+    /// counts as rejected by the back end.
+    pub min_weight: f64,
+}
+
+impl Default for LaserPoseGraphConfig {
+    /// The laser crate's local SLAM and loop-closure defaults, iSAM2
+    /// (GTSAM's defaults), DCS with `phi = 1` (Agarwal et al. 2013) on the
+    /// closures, 2 submaps searched per node at every node, 20 nodes of
+    /// separation, closures below weight 0.1 counted as rejected.
+    fn default() -> Self {
+        Self {
+            local: LocalSlamConfig::default(),
+            closure: LoopClosureConfig::default(),
+            backend: Backend::Isam2,
+            kernel: RobustKernel::Dcs(1.0),
+            isam2: Isam2Params::default(),
+            max_candidates: 2,
+            min_separation: 20,
+            closure_every: 1,
+            min_weight: 0.1,
+        }
+    }
+}
+
+impl LaserPoseGraphConfig {
+    /// Why the settings are unusable, or `None`.
+    pub fn problem(&self) -> Option<String> {
+        if let Err(e) = self.local.validate() {
+            return Some(e.to_string());
+        }
+        if let Err(e) = self.closure.validate() {
+            return Some(e.to_string());
+        }
+        if !(self.kernel.constant().is_finite() && self.kernel.constant() > 0.0) {
+            return Some("the kernel constant must be positive".into());
+        }
+        if self.closure_every == 0 {
+            return Some("closure_every must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&self.min_weight) {
+            return Some("min_weight must be in [0, 1]".into());
+        }
+        None
+    }
+}
+
+/// A loop closure the search accepted.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Closure {
+    /// The node whose scan was matched.
+    pub node: usize,
+    /// The submap it was matched to.
+    pub submap: usize,
+    /// The submap's anchor node: the constraint is `anchor_from_node`.
+    pub anchor: usize,
+    /// The measurement and its covariance.
+    pub constraint: RelativeConstraint,
+    /// Correlative score per matched point.
+    pub mean_log_likelihood: f64,
+    /// The kernel's weight at the final solution (1 before
+    /// [`LaserPoseGraph::finish`]).
+    pub weight: f64,
+}
+
+/// Counts of a run so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LaserGraphCounts {
+    /// Steps processed.
+    pub steps: usize,
+    /// Steps that carried a scan.
+    pub scans: usize,
+    /// Nodes made.
+    pub nodes: usize,
+    /// Local matches that failed (the node kept the odometry prediction).
+    pub failed_matches: usize,
+    /// Submaps started.
+    pub submaps: usize,
+    /// Submap searches made.
+    pub searches: usize,
+    /// Closures accepted by the search (a factor each).
+    pub closures_accepted: usize,
+    /// Searches whose score stayed below the minimum.
+    pub closures_rejected: usize,
+    /// Accepted closures the final solution gives a weight below
+    /// [`LaserPoseGraphConfig::min_weight`] (0 before `finish`).
+    pub closures_downweighted: usize,
+}
+
+/// Timing of the back end.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BackendTimes {
+    /// Time in iSAM2 (updates and marginals), s.
+    pub isam2_s: f64,
+    /// The longest iSAM2 time of one node (its updates and marginal), s.
+    pub longest_isam2_step_s: f64,
+    /// Time of the closure searches, s.
+    pub search_s: f64,
+    /// Time of the final batch solve, s.
+    pub batch_s: f64,
+}
+
+#[derive(Clone, Debug)]
+struct Node {
+    /// Raw odometry pose at the step.
+    odometry: Se2,
+    scan: LaserScan,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Edge {
+    a: usize,
+    b: usize,
+    constraint: RelativeConstraint,
+    robust: bool,
+}
+
+/// Laser pose-graph SLAM over a stream whose steps carry scans (see the
+/// crate docs).
+pub struct LaserPoseGraph {
+    config: LaserPoseGraphConfig,
+    motion: AnyMotionModel,
+    local: Option<LocalSlam>,
+    nodes: Vec<Node>,
+    edges: Vec<Edge>,
+    closures: Vec<Closure>,
+    /// Node poses chained from the local constraints, then (after
+    /// `finish`) the batch solution.
+    poses: Vec<Se2>,
+    solved: bool,
+    isam: Option<Isam2>,
+    /// Raw odometry pose at each trajectory index (0: the initial pose).
+    odometry: Vec<Se2>,
+    /// The last node at or before each trajectory index.
+    anchors: Vec<Option<usize>>,
+    counts: LaserGraphCounts,
+    times: BackendTimes,
+}
+
+impl LaserPoseGraph {
+    /// A pose graph with `config`; [`OnlineEstimator::reset`] starts it on
+    /// a stream. Errors: settings out of range.
+    pub fn new(config: LaserPoseGraphConfig) -> Result<Self, SetupError> {
+        if let Some(problem) = config.problem() {
+            return Err(SetupError::Config(problem));
+        }
+        Ok(Self {
+            config,
+            motion: AnyMotionModel::Odometry(diptych_models::OdometryModel),
+            local: None,
+            nodes: Vec::new(),
+            edges: Vec::new(),
+            closures: Vec::new(),
+            poses: Vec::new(),
+            solved: false,
+            isam: None,
+            odometry: Vec::new(),
+            anchors: Vec::new(),
+            counts: LaserGraphCounts::default(),
+            times: BackendTimes::default(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &LaserPoseGraphConfig {
+        &self.config
+    }
+
+    /// Counts of the run so far.
+    pub fn counts(&self) -> LaserGraphCounts {
+        self.counts
+    }
+
+    /// Timing of the back end so far.
+    pub fn times(&self) -> BackendTimes {
+        self.times
+    }
+
+    /// The accepted loop closures.
+    pub fn closures(&self) -> &[Closure] {
+        &self.closures
+    }
+
+    /// The front end, once started.
+    pub fn local_slam(&self) -> Option<&LocalSlam> {
+        self.local.as_ref()
+    }
+
+    /// The current estimate of every node's pose: the batch solution
+    /// after [`LaserPoseGraph::finish`], iSAM2's before it, the chained
+    /// local constraints for [`Backend::Batch`] before it.
+    pub fn node_poses(&self) -> Vec<Se2> {
+        (0..self.nodes.len()).map(|i| self.node_pose(i)).collect()
+    }
+
+    fn node_pose(&self, i: usize) -> Se2 {
+        match (&self.isam, self.solved) {
+            (Some(isam), false) => isam
+                .estimate_of::<Se2, 3>(X(i as u64))
+                .unwrap_or(self.poses[i]),
+            _ => self.poses[i],
+        }
+    }
+
+    /// The pose at every step (index 0: the initial pose) from node poses
+    /// `poses`: its node's composed with the raw odometry since.
+    fn interpolate(&self, poses: &[Se2]) -> Vec<Se2> {
+        if self.nodes.is_empty() {
+            return self.odometry.clone();
+        }
+        self.anchors
+            .iter()
+            .zip(&self.odometry)
+            .map(|(anchor, odom)| {
+                let n = anchor.unwrap_or(0);
+                poses[n].compose(&self.nodes[n].odometry.between(odom))
+            })
+            .collect()
+    }
+
+    /// The trajectory of scan-matching odometry alone: the front end's
+    /// local poses, interpolated as [`OnlineEstimator::estimate`]'s.
+    pub fn local_trajectory(&self) -> Vec<Se2> {
+        let poses = self.local.as_ref().map_or(&[][..], |l| l.poses());
+        self.interpolate(poses)
+    }
+
+    /// The occupancy grid of every node's scan at its current pose, with
+    /// the front end's resolution and inverse sensor model.
+    ///
+    /// Errors: a scan the model rejects.
+    pub fn render_map(&self) -> Result<OccupancyGrid, diptych_laser::LaserError> {
+        let mut grid = OccupancyGrid::new(self.config.local.resolution)?;
+        for (node, pose) in self.nodes.iter().zip(self.node_poses()) {
+            self.config
+                .local
+                .inverse_model
+                .integrate(&mut grid, &node.scan, &pose)?;
+        }
+        Ok(grid)
+    }
+
+    /// Adds a loop closure by hand (a test of robustness: a false one):
+    /// `anchor_from_node` measured as `constraint`, under the kernel, as
+    /// the search would add it. Errors: an unknown node, a covariance that
+    /// is not positive definite, a back-end failure.
+    pub fn add_closure(
+        &mut self,
+        anchor: usize,
+        node: usize,
+        constraint: RelativeConstraint,
+    ) -> Result<(), String> {
+        if anchor >= self.nodes.len() || node >= self.nodes.len() || anchor == node {
+            return Err(format!("no closure between nodes {anchor} and {node}"));
+        }
+        let edge = Edge {
+            a: anchor,
+            b: node,
+            constraint,
+            robust: true,
+        };
+        self.add_edges(&[edge])?;
+        self.closures.push(Closure {
+            node,
+            submap: usize::MAX,
+            anchor,
+            constraint,
+            mean_log_likelihood: f64::NAN,
+            weight: 1.0,
+        });
+        Ok(())
+    }
+
+    /// Solves the whole graph by Levenberg-Marquardt from the current
+    /// estimate (iSAM2's, or the chained local constraints), keeps the
+    /// solution as the node poses and records each closure's kernel
+    /// weight. Errors: a solver failure.
+    pub fn finish(&mut self) -> Result<SolveReport, String> {
+        let start = Instant::now();
+        let mut values = Values::new();
+        for (i, pose) in self.node_poses().into_iter().enumerate() {
+            values
+                .insert(X(i as u64), pose)
+                .map_err(|e| e.to_string())?;
+        }
+        let mut problem = Problem::new(values);
+        for edge in &self.edges {
+            problem
+                .add_factor(factor(edge, self.config.kernel)?)
+                .map_err(|e| e.to_string())?;
+        }
+        let report = if self.nodes.is_empty() {
+            None
+        } else {
+            problem.fix(X(0)).map_err(|e| e.to_string())?;
+            Some(optimize(&mut problem, &SolverOptions::default()).map_err(|e| e.to_string())?)
+        };
+        self.poses = (0..self.nodes.len())
+            .map(|i| {
+                *problem
+                    .values()
+                    .get::<Se2, 3>(X(i as u64))
+                    .expect("every node has a value")
+            })
+            .collect();
+        self.solved = true;
+        let kernel = self.config.kernel;
+        let mut downweighted = 0;
+        for c in &mut self.closures {
+            let a = self.poses[c.anchor];
+            let b = self.poses[c.node];
+            let r = c
+                .constraint
+                .measured
+                .inverse()
+                .compose(&a.between(&b))
+                .log();
+            let information = c
+                .constraint
+                .covariance
+                .try_inverse()
+                .unwrap_or_else(Matrix3::zeros);
+            c.weight = kernel.weight((r.transpose() * information * r)[(0, 0)]);
+            if c.weight < self.config.min_weight {
+                downweighted += 1;
+            }
+        }
+        self.counts.closures_downweighted = downweighted;
+        self.times.batch_s = start.elapsed().as_secs_f64();
+        report.ok_or_else(|| "no node: the stream has no scan".to_string())
+    }
+
+    /// Adds `edges` (over existing nodes) to the graph and to iSAM2.
+    fn add_edges(&mut self, edges: &[Edge]) -> Result<(), String> {
+        let factors = edges
+            .iter()
+            .map(|e| factor(e, self.config.kernel))
+            .collect::<Result<Vec<_>, _>>()?;
+        if let Some(isam) = &mut self.isam {
+            let start = Instant::now();
+            isam.update(factors, &Values::new(), &[])
+                .map_err(|e| e.to_string())?;
+            self.times.isam2_s += start.elapsed().as_secs_f64();
+        }
+        self.edges.extend_from_slice(edges);
+        self.solved = false;
+        Ok(())
+    }
+
+    /// Adds node `index` at local pose `local_pose` with its constraint
+    /// from the previous node; returns the back end's seconds.
+    fn add_node(
+        &mut self,
+        local_pose: Se2,
+        from_previous: Option<RelativeConstraint>,
+    ) -> Result<f64, String> {
+        let index = self.poses.len();
+        let guess = match from_previous {
+            Some(c) => self.node_pose(index - 1).compose(&c.measured),
+            None => local_pose,
+        };
+        let chained = match from_previous {
+            Some(c) => self.poses[index - 1].compose(&c.measured),
+            None => local_pose,
+        };
+        self.poses.push(chained);
+        let mut seconds = 0.0;
+        if let Some(isam) = &mut self.isam {
+            let start = Instant::now();
+            match from_previous {
+                None => isam
+                    .add_fixed(X(index as u64), guess)
+                    .map_err(|e| e.to_string())?,
+                Some(constraint) => {
+                    let edge = Edge {
+                        a: index - 1,
+                        b: index,
+                        constraint,
+                        robust: false,
+                    };
+                    let mut values = Values::new();
+                    values
+                        .insert(X(index as u64), guess)
+                        .map_err(|e| e.to_string())?;
+                    isam.update(vec![factor(&edge, self.config.kernel)?], &values, &[])
+                        .map_err(|e| e.to_string())?;
+                    self.edges.push(edge);
+                }
+            }
+            seconds = start.elapsed().as_secs_f64();
+            self.times.isam2_s += seconds;
+        } else if let Some(constraint) = from_previous {
+            self.edges.push(Edge {
+                a: index - 1,
+                b: index,
+                constraint,
+                robust: false,
+            });
+        }
+        self.solved = false;
+        Ok(seconds)
+    }
+
+    /// Searches the finished submaps node `n` could overlap and adds the
+    /// accepted closures; returns the back end's seconds.
+    fn close_loops(&mut self, n: usize) -> Result<f64, String> {
+        let Some(local) = &self.local else {
+            return Ok(0.0);
+        };
+        let pose = self.node_pose(n);
+        let mut candidates: Vec<(f64, usize, Se2)> = local
+            .submaps()
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.finished && s.nodes.end + self.config.min_separation <= n)
+            .filter_map(|(k, s)| {
+                let anchor = self.node_pose(s.anchor);
+                let initial = s.anchor_pose.compose(&anchor.between(&pose));
+                let b = s.grid.known_box()?;
+                let res = s.grid.resolution();
+                let centre = nalgebra::Vector2::new(
+                    (b.i0 as f64 + 0.5 * b.width as f64) * res,
+                    (b.j0 as f64 + 0.5 * b.height as f64) * res,
+                );
+                let half = 0.5 * b.width.max(b.height) as f64 * res;
+                let d = (initial.translation - centre).norm();
+                (d <= half).then_some((d, k, initial))
+            })
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        candidates.truncate(self.config.max_candidates);
+        if candidates.is_empty() {
+            return Ok(0.0);
+        }
+        let mut seconds = 0.0;
+        let covariance = match &self.isam {
+            Some(isam) => {
+                let start = Instant::now();
+                let c = isam
+                    .marginal_covariance_at_estimate(X(n as u64))
+                    .map_err(|e| e.to_string())?;
+                seconds += start.elapsed().as_secs_f64();
+                self.times.isam2_s += seconds;
+                Some(Matrix3::from_fn(|i, j| c[(i, j)]))
+            }
+            None => None,
+        };
+        let window = self.config.closure.window(covariance.as_ref());
+        let start = Instant::now();
+        let mut found = Vec::new();
+        for (_, k, initial) in candidates {
+            let submap = &local.submaps()[k];
+            self.counts.searches += 1;
+            match search_submap(
+                submap,
+                &self.nodes[n].scan,
+                &initial,
+                window,
+                &self.config.closure,
+            )
+            .map_err(|e| e.to_string())?
+            {
+                Some(m) if m.accepted => found.push(Closure {
+                    node: n,
+                    submap: k,
+                    anchor: submap.anchor,
+                    constraint: m.constraint,
+                    mean_log_likelihood: m.mean_log_likelihood,
+                    weight: 1.0,
+                }),
+                _ => self.counts.closures_rejected += 1,
+            }
+        }
+        self.times.search_s += start.elapsed().as_secs_f64();
+        if found.is_empty() {
+            return Ok(seconds);
+        }
+        let edges: Vec<Edge> = found
+            .iter()
+            .map(|c| Edge {
+                a: c.anchor,
+                b: c.node,
+                constraint: c.constraint,
+                robust: true,
+            })
+            .collect();
+        let before = self.times.isam2_s;
+        self.add_edges(&edges)?;
+        seconds += self.times.isam2_s - before;
+        self.counts.closures_accepted += found.len();
+        self.closures.extend(found);
+        Ok(seconds)
+    }
+
+    fn advance(&mut self, step: &Step) -> Result<(), String> {
+        let origin = Se2::identity();
+        let increment = step
+            .controls
+            .iter()
+            .fold(origin, |x, u| self.motion.predict(&x, u));
+        let odometry = self
+            .odometry
+            .last()
+            .copied()
+            .unwrap_or(origin)
+            .compose(&increment);
+        let local = self
+            .local
+            .as_mut()
+            .ok_or_else(|| "no stream: reset first".to_string())?;
+        let node = local
+            .add(&increment, step.scan.as_ref())
+            .map_err(|e| e.to_string())?;
+        self.counts.steps += 1;
+        self.counts.scans += usize::from(step.scan.is_some());
+        self.odometry.push(odometry);
+        let last = self.anchors.last().copied().flatten();
+        let Some(node) = node else {
+            self.anchors.push(last);
+            return Ok(());
+        };
+        let local = self.local.as_ref().expect("started above");
+        self.counts.failed_matches = local.failed_matches();
+        self.counts.submaps = local.submaps().len();
+        let scan = step.scan.clone().expect("a node has a scan");
+        self.nodes.push(Node { odometry, scan });
+        self.counts.nodes = self.nodes.len();
+        let mut seconds = self.add_node(node.local_pose, node.from_previous)?;
+        if node.index.is_multiple_of(self.config.closure_every) {
+            seconds += self.close_loops(node.index)?;
+        }
+        self.times.longest_isam2_step_s = self.times.longest_isam2_step_s.max(seconds);
+        self.anchors.push(Some(node.index));
+        Ok(())
+    }
+}
+
+/// The factor of `edge`: a between factor with the constraint's
+/// covariance, under `kernel` if the edge is robust.
+fn factor(edge: &Edge, kernel: RobustKernel) -> Result<Box<dyn GraphFactor>, String> {
+    let noise = Gaussian::from_covariance(edge.constraint.covariance)
+        .map_err(|e| format!("constraint {} -> {}: {e}", edge.a, edge.b))?;
+    let f = BinaryFactor::new(
+        X(edge.a as u64),
+        X(edge.b as u64),
+        Between::new(edge.constraint.measured),
+        noise,
+    );
+    Ok(if edge.robust {
+        Box::new(f.with_kernel(kernel))
+    } else {
+        Box::new(f)
+    })
+}
+
+impl OnlineEstimator for LaserPoseGraph {
+    fn name(&self) -> &str {
+        match self.config.backend {
+            Backend::Isam2 => "laser-graph-isam2",
+            Backend::Batch => "laser-graph-batch",
+        }
+    }
+
+    fn reset(&mut self, stream: &Stream) -> Result<(), SetupError> {
+        self.local = None;
+        stream.validate_inputs()?;
+        let local = LocalSlam::new(self.config.local, stream.initial_pose)
+            .map_err(|e| SetupError::Config(e.to_string()))?;
+        self.motion = stream.motion;
+        self.local = Some(local);
+        self.nodes.clear();
+        self.edges.clear();
+        self.closures.clear();
+        self.poses.clear();
+        self.solved = false;
+        self.isam = match self.config.backend {
+            Backend::Isam2 => Some(Isam2::new(self.config.isam2)),
+            Backend::Batch => None,
+        };
+        self.odometry = vec![stream.initial_pose];
+        self.anchors = vec![None];
+        self.counts = LaserGraphCounts::default();
+        self.times = BackendTimes::default();
+        Ok(())
+    }
+
+    fn step(&mut self, step: &Step) -> Result<(), EstimatorError> {
+        let n = self.counts.steps + 1;
+        self.advance(step).map_err(|message| EstimatorError {
+            estimator: self.name().to_string(),
+            step: n,
+            message,
+        })
+    }
+
+    /// The pose at every step (pose 0 first), interpolated from the
+    /// current node poses; no landmarks, no covariance.
+    fn estimate(&self) -> Estimate {
+        Estimate {
+            trajectory: self.interpolate(&self.node_poses()),
+            ..Estimate::default()
+        }
+    }
+}
