@@ -594,6 +594,89 @@ fn gridslam_names_a_malformed_log_and_an_unknown_world() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("corridor-loop"));
 }
 
+#[test]
+fn laserslam_closes_loops_maps_and_scores_a_simulated_laser_world() {
+    let map = scratch("laserslam-map");
+    let tum = scratch("laserslam.tum");
+    let v = json(&[
+        "laserslam",
+        "sim:room",
+        "--map",
+        map.to_str().expect("utf-8"),
+        "--tum",
+        tum.to_str().expect("utf-8"),
+        "--json",
+        "--quiet",
+    ]);
+    for key in [
+        "time_s",
+        "scans",
+        "nodes",
+        "loop_closures_accepted",
+        "loop_closures_rejected",
+        "longest_isam2_step_s",
+        "real_time_factor",
+    ] {
+        assert!(v[key].is_number(), "{key} missing: {v}");
+    }
+    assert!(v["peak_memory_bytes"].is_number() || v["peak_memory_bytes"].is_null());
+    assert_eq!(v["backend"], "isam2");
+    assert!(
+        v["loop_closures_accepted"].as_u64().expect("closures") > 0,
+        "{v}"
+    );
+    let relations = v["relations"]["abs_translation_m"]["mean"]
+        .as_f64()
+        .expect("relations");
+    assert!(relations < 0.1, "{v}");
+    assert!(v["ate"]["rmse"].as_f64().expect("ATE") < 0.1, "{v}");
+    for ext in ["pgm", "yaml", "png"] {
+        assert!(map.with_extension(ext).is_file(), "{ext} not written");
+    }
+    let poses = std::fs::read_to_string(&tum).expect("TUM written");
+    assert_eq!(
+        poses.lines().count() as u64,
+        v["steps"].as_u64().expect("steps") + 1
+    );
+    let batch = json(&[
+        "laserslam",
+        "sim:room",
+        "--backend",
+        "batch",
+        "--json",
+        "--quiet",
+    ]);
+    assert_eq!(batch["backend"], "batch");
+    let relations = batch["relations"]["abs_translation_m"]["mean"]
+        .as_f64()
+        .expect("relations");
+    assert!(relations < 0.1, "{batch}");
+}
+
+#[test]
+fn laserslam_rejects_bad_settings_and_input_without_writing() {
+    let map = scratch("laserslam-bad-map");
+    let out = diptych(&[
+        "laserslam",
+        "sim:room",
+        "--scans-per-submap",
+        "1",
+        "--map",
+        map.to_str().expect("utf-8"),
+        "--quiet",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("scans_per_submap"), "{stderr}");
+    assert!(!map.with_extension("pgm").exists());
+    let out = diptych(&["laserslam", "sim:nowhere", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("corridor-loop"));
+    let out = diptych(&["laserslam", "sim:room", "--resolution=-1", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+}
+
 /// Two cells (noise scales 1 and 2) of four runs of EKF-SLAM and FastSLAM
 /// 1.0 on the simulated loop.
 const SWEEP_PLAN: &str = "sources = [\"sim:loop\"]

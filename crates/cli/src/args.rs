@@ -81,6 +81,9 @@ pub enum Command {
     /// Grid-based FastSLAM on a laser log: occupancy maps, scan matching,
     /// the improved, scan-odometry or motion proposal.
     Gridslam(GridslamArgs),
+    /// Laser pose-graph SLAM on a laser log: local SLAM on submaps, loop
+    /// closures by branch and bound, iSAM2 online and a batch solve.
+    Laserslam(LaserslamArgs),
     /// The occupancy map of a laser log along a given trajectory.
     Map(MapArgs),
     /// Scores a trajectory against Kümmerle et al.'s relations: mean and
@@ -174,6 +177,59 @@ pub struct GridslamArgs {
     #[arg(long)]
     pub map: Option<PathBuf>,
     /// Write the best particle's trajectory (every scan) in TUM format here.
+    #[arg(long)]
+    pub tum: Option<PathBuf>,
+    /// Score against this Kümmerle relations file (an embedded log is
+    /// scored against its own relations without it).
+    #[arg(long)]
+    pub relations: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The back end of the laser pose graph.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum BackendChoice {
+    /// iSAM2 after every node (loop-closure windows from its marginals), a batch solve at the end.
+    Isam2,
+    /// Only a batch solve at the end (fixed loop-closure windows).
+    Batch,
+}
+
+/// `diptych laserslam`.
+#[derive(Debug, Args)]
+pub struct LaserslamArgs {
+    /// The laser log.
+    #[command(flatten)]
+    pub laser: LaserInputArgs,
+    /// How the graph is solved.
+    #[arg(long, value_enum, default_value = "isam2")]
+    pub backend: BackendChoice,
+    /// Cell side of the submaps and the map, m.
+    #[arg(long, default_value_t = 0.05)]
+    pub resolution: f64,
+    /// Make a node after the robot moved this far, m.
+    #[arg(long, default_value_t = 0.5)]
+    pub linear_update: f64,
+    /// ... or turned this much, rad.
+    #[arg(long, default_value_t = 0.25)]
+    pub angular_update: f64,
+    /// Scans a submap receives before it is finished.
+    #[arg(long, default_value_t = 20)]
+    pub scans_per_submap: usize,
+    /// Returns farther than this are left out of local matching (they
+    /// still update the submaps), m.
+    #[arg(long, default_value_t = 15.0)]
+    pub match_range: f64,
+    /// Write the map drawn from the optimised nodes here: `<path>.pgm`,
+    /// `<path>.yaml` (ROS map_server) and `<path>.png`.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Write the trajectory (every scan) in TUM format here.
     #[arg(long)]
     pub tum: Option<PathBuf>,
     /// Score against this Kümmerle relations file (an embedded log is

@@ -119,11 +119,15 @@ impl Default for LaserPoseGraphConfig {
 impl LaserPoseGraphConfig {
     /// Why the settings are unusable, or `None`.
     pub fn problem(&self) -> Option<String> {
+        let message = |e: diptych_laser::LaserError| match e {
+            diptych_laser::LaserError::InvalidConfig(m) => m.to_string(),
+            e => e.to_string(),
+        };
         if let Err(e) = self.local.validate() {
-            return Some(e.to_string());
+            return Some(message(e));
         }
         if let Err(e) = self.closure.validate() {
-            return Some(e.to_string());
+            return Some(message(e));
         }
         if !(self.kernel.constant().is_finite() && self.kernel.constant() > 0.0) {
             return Some("the kernel constant must be positive".into());

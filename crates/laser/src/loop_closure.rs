@@ -52,16 +52,16 @@ pub struct LoopClosureConfig {
 }
 
 impl Default for LoopClosureConfig {
-    /// 5 coarse levels (32-cell blocks) on returns within 15 m, a 3-sigma
-    /// window clamped to 0.3-4 m and 0.1-0.5 rad, a fixed window of 2 m
-    /// and 0.4 rad, accepted from a mean of 1.0 per point (a perfect hit
-    /// scores about 2.0, a miss at the distance cap -5.7), and a floor of
-    /// 5 cm, 5 cm, 0.02 rad.
+    /// 5 coarse levels (32-cell blocks) on the returns within 10 m,
+    /// Olson's angular step, a 3-sigma window clamped to 0.3-4 m and
+    /// 0.1-0.5 rad, a fixed window of 2 m and 0.4 rad, accepted from a
+    /// mean of 1.0 per point (a perfect hit scores about 2.0, a miss at
+    /// the distance cap -5.7), and a floor of 5 cm, 5 cm, 0.02 rad.
     fn default() -> Self {
         Self {
             matcher: MatchConfig {
                 coarse_levels: 5,
-                max_point_range: Some(15.0),
+                max_point_range: Some(10.0),
                 ..MatchConfig::default()
             },
             sigmas: 3.0,

@@ -8,6 +8,7 @@ mod fastslam;
 mod gridslam;
 mod incremental;
 mod info;
+mod laserslam;
 mod map;
 mod optimize;
 mod relations;
@@ -43,6 +44,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Fastslam(args) => fastslam::run(&args),
         Command::Incremental(args) => incremental::run(&args),
         Command::Gridslam(args) => gridslam::run(&args),
+        Command::Laserslam(args) => laserslam::run(&args),
         Command::Map(args) => map::run(&args),
         Command::Compare(args) => compare::run(&args),
         Command::Sweep(args) => sweep::run(&args),
