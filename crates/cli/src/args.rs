@@ -225,6 +225,9 @@ pub struct LaserslamArgs {
     /// still update the submaps), m.
     #[arg(long, default_value_t = 15.0)]
     pub match_range: f64,
+    /// Search for loop closures at every this-many-th node.
+    #[arg(long, default_value_t = 1)]
+    pub closure_every: usize,
     /// Write the map drawn from the optimised nodes here: `<path>.pgm`,
     /// `<path>.yaml` (ROS map_server) and `<path>.png`.
     #[arg(long)]

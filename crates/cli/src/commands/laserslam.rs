@@ -82,6 +82,7 @@ fn config(args: &LaserslamArgs) -> LaserPoseGraphConfig {
             },
             ..defaults
         },
+        closure_every: args.closure_every,
         ..LaserPoseGraphConfig::default()
     }
 }
