@@ -81,6 +81,7 @@ pub mod certification;
 mod error;
 pub mod estimators;
 pub mod grid_slam;
+pub mod laser_slam;
 pub mod loop_closure;
 pub mod map;
 pub mod nees;
@@ -110,6 +111,7 @@ pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};
 pub use error::EvalError;
 pub use estimators::{EstimatorKind, Snapshot, TrackedEstimator};
 pub use grid_slam::{GridSlamRun, run_grid_fastslam, start_grid_fastslam};
+pub use laser_slam::{LaserSlamRun, run_laser_pose_graph};
 pub use loop_closure::{
     AroundClosure, ClosureBelief, LoopClosure, beliefs_around_closure, closure_belief,
     find_loop_closure, identified_only,

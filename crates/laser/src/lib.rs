@@ -18,7 +18,10 @@ pub mod error;
 pub mod grid;
 pub mod inverse_model;
 pub mod likelihood;
+pub mod local_slam;
+pub mod loop_closure;
 pub mod matcher;
+pub mod motion_filter;
 pub mod output;
 pub mod raycast;
 pub mod tile;
@@ -29,9 +32,12 @@ pub use error::LaserError;
 pub use grid::{Cell, OccupancyGrid};
 pub use inverse_model::{InverseSensorModel, NoReturn};
 pub use likelihood::{EndPointModel, LikelihoodField};
+pub use local_slam::{LocalNode, LocalSlam, LocalSlamConfig, RelativeConstraint, Submap};
+pub use loop_closure::{ClosureMatch, LoopClosureConfig, search_submap};
 pub use matcher::{
     LookupMap, MatchConfig, MatchResult, match_scan_to_lookup, match_scan_to_map,
     match_scan_to_scan, prepare_for_scan, prepare_for_scan_into,
 };
+pub use motion_filter::MotionFilter;
 pub use output::{CellState, MapImage, read_map_server, write_map_server, write_png};
 pub use window::{CellBox, CellWindow};
