@@ -2,7 +2,7 @@
 //! and the Bayes tree, and the update that keeps them consistent.
 
 use super::linear_factor::{LinearFactor, linearize, linearize_into};
-use super::tree::{BayesTree, NONE, TopProblem};
+use super::tree::{BayesTree, TopProblem};
 use super::{Isam2Error, Isam2Params, UpdateResult};
 use crate::error::{FactorRef, SmootherError};
 use crate::factor::{GraphFactor, ResidualError};
@@ -622,7 +622,7 @@ impl Isam2 {
             affected_vars
                 .iter()
                 .copied()
-                .filter(|&v| self.tree.var_clique[v] == NONE),
+                .filter(|&v| self.tree.clique_of(v).is_none()),
         );
         top_vars.sort_unstable();
         top_vars.dedup();

@@ -37,7 +37,7 @@
 
 use super::Isam2Error;
 use super::engine::Isam2;
-use super::tree::{Clique, NONE};
+use super::tree::{Clique, CliqueId};
 use crate::error::SmootherError;
 use crate::values::Key;
 use nalgebra::DMatrix;
@@ -57,8 +57,8 @@ struct Conditional {
 /// unchanged.
 #[derive(Clone, Debug)]
 struct Checkpoint {
-    own: (usize, u64),
-    top: (usize, u64),
+    own: (CliqueId, u64),
+    top: (CliqueId, u64),
     conditional: Conditional,
 }
 
@@ -218,30 +218,32 @@ impl Isam2 {
         keys: &[Key],
         cache: &mut GatingCache,
     ) -> Result<PoseMarginals, Isam2Error> {
-        let slot = |key: Key| match self.theta.slot(key) {
-            Some(v) if !self.fixed[v] && self.tree.var_clique[v] != NONE => Ok(v),
-            _ => Err(Isam2Error::from(SmootherError::UnknownVariable(key))),
+        let slot = |key: Key| {
+            self.theta
+                .slot(key)
+                .filter(|&v| !self.fixed[v])
+                .and_then(|v| Some((v, self.tree.clique_of(v)?)))
+                .ok_or_else(|| Isam2Error::from(SmootherError::UnknownVariable(key)))
         };
-        let p = slot(pose)?;
+        let (p, pose_root) = slot(pose)?;
         let targets = keys
             .iter()
             .map(|&k| slot(k))
             .collect::<Result<Vec<_>, _>>()?;
-        let pose_root = self.tree.var_clique[p];
         if self.tree.clique(pose_root).parent.is_some() {
             return self.pose_marginals_by_joint(pose, keys);
         }
         cache.walked = 0;
         let newest = self.tree.clique(pose_root).generation;
         // Each target's conditional on variables of its root.
-        let mut at_roots: Vec<(usize, Conditional)> = Vec::with_capacity(targets.len());
-        for &v in &targets {
-            at_roots.push(self.up_to_root(v, newest, cache));
+        let mut at_roots: Vec<(CliqueId, Conditional)> = Vec::with_capacity(targets.len());
+        for &(v, own) in &targets {
+            at_roots.push(self.up_to_root(v, own, newest, cache));
         }
         // The marginal of the needed frontals of each root, by forward
         // substitution of their unit columns.
-        let mut root_marginals: HashMap<usize, (Vec<usize>, DMatrix<f64>)> = HashMap::new();
-        let mut needed: HashMap<usize, Vec<usize>> = HashMap::new();
+        let mut root_marginals: HashMap<CliqueId, (Vec<usize>, DMatrix<f64>)> = HashMap::new();
+        let mut needed: HashMap<CliqueId, Vec<usize>> = HashMap::new();
         needed.entry(pose_root).or_default().push(p);
         for (root, c) in &at_roots {
             needed.entry(*root).or_default().extend(&c.vars);
@@ -294,15 +296,21 @@ impl Isam2 {
     }
 
     /// `v`'s conditional on frontal variables of its root, and that root:
-    /// from `v`'s checkpoint when it is still valid, else from `v`'s clique.
+    /// from `v`'s checkpoint when it is still valid, else from `v`'s clique
+    /// `own`.
     /// The checkpoint is moved up to the highest clique on the path built
     /// before generation `newest` (the newest update) whose parent was built
     /// by it.
-    fn up_to_root(&self, v: usize, newest: u64, cache: &mut GatingCache) -> (usize, Conditional) {
+    fn up_to_root(
+        &self,
+        v: usize,
+        own: CliqueId,
+        newest: u64,
+        cache: &mut GatingCache,
+    ) -> (CliqueId, Conditional) {
         let tree = &self.tree;
-        let own = tree.var_clique[v];
         let own_key = (own, tree.clique(own).generation);
-        let live = |(id, generation): (usize, u64)| {
+        let live = |(id, generation): (CliqueId, u64)| {
             tree.is_live(id) && tree.clique(id).generation == generation
         };
         let resumed = cache.checkpoints.get(&v).and_then(|cp| {

@@ -20,6 +20,7 @@
 
 use super::Isam2Error;
 use super::engine::Isam2;
+use super::tree::CliqueId;
 use crate::error::SmootherError;
 use crate::values::Key;
 use diptych_core::Value;
@@ -134,16 +135,21 @@ impl Isam2 {
         keys: &[K],
     ) -> Result<DMatrix<f64>, Isam2Error> {
         let mut targets = Vec::with_capacity(keys.len());
+        let mut own = Vec::with_capacity(keys.len());
         for &key in keys {
             let key = key.into();
-            match self.theta.slot(key) {
-                Some(v) if !self.fixed[v] && self.tree.var_clique[v] != super::tree::NONE => {
-                    targets.push(v)
-                }
-                _ => return Err(SmootherError::UnknownVariable(key).into()),
-            }
+            let found = self
+                .theta
+                .slot(key)
+                .filter(|&v| !self.fixed[v])
+                .and_then(|v| Some((v, self.tree.clique_of(v)?)));
+            let Some((v, c)) = found else {
+                return Err(SmootherError::UnknownVariable(key).into());
+            };
+            targets.push(v);
+            own.push(c);
         }
-        let order = self.path_cliques(&targets);
+        let order = self.path_cliques(&own);
         let mut uses: HashMap<usize, usize> = HashMap::new();
         for &c in &order {
             for &v in &self.tree.clique(c).separator {
@@ -183,13 +189,13 @@ impl Isam2 {
         Ok(joint.select(targets, &self.dims).cov)
     }
 
-    /// The cliques on the root paths of the targets' cliques, parents before
+    /// The cliques on the root paths of the cliques `own`, parents before
     /// children, one branch at a time.
-    fn path_cliques(&self, targets: &[usize]) -> Vec<usize> {
+    fn path_cliques(&self, own: &[CliqueId]) -> Vec<CliqueId> {
         let mut on_path = std::collections::HashSet::new();
         let mut roots = Vec::new();
-        for &v in targets {
-            let mut c = self.tree.var_clique[v];
+        for &start in own {
+            let mut c = start;
             while on_path.insert(c) {
                 match self.tree.clique(c).parent {
                     Some(p) => c = p,
@@ -226,7 +232,7 @@ impl Isam2 {
     /// `X^T L_SF^T`. A large clique (the root, where recent poses and the
     /// landmarks they see meet) is thus cheap to pass when only a few of its
     /// variables are asked for.
-    fn extend(&self, joint: Joint, c: usize, needed: &[usize]) -> Joint {
+    fn extend(&self, joint: Joint, c: CliqueId, needed: &[usize]) -> Joint {
         let clique = self.tree.clique(c);
         let fd = clique.frontal_dim;
         let rows_l = clique.matrix.nrows();

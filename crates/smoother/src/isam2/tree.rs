@@ -32,8 +32,23 @@ use super::ordering::constrained_min_degree;
 use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
 use std::collections::BTreeMap;
 
-/// No clique.
-pub(crate) const NONE: usize = usize::MAX;
+/// A clique of the tree: its index in the tree's clique storage. The id
+/// of a removed clique is given to a clique built later, so an id names
+/// the same clique only as long as [`BayesTree::is_live`] holds and its
+/// [`Clique::generation`] is unchanged.
+///
+/// Variables are named by their slot (a bare `usize`, the index of the
+/// engine's per-variable arrays, as everywhere in iSAM2); the indices local
+/// to one elimination (a variable's place among the top's variables, a
+/// symbolic clique) stay inside [`BayesTree::eliminate_top`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) struct CliqueId(usize);
+
+impl std::fmt::Display for CliqueId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
 
 /// One clique of the tree.
 #[derive(Clone, Debug)]
@@ -59,9 +74,9 @@ pub(crate) struct Clique {
     /// (Cholesky) or the right-hand side `d_m` of `R_m x_S = d_m` (QR).
     pub rhs: DVector<f64>,
     /// Parent clique.
-    pub parent: Option<usize>,
+    pub parent: Option<CliqueId>,
     /// Child cliques.
-    pub children: Vec<usize>,
+    pub children: Vec<CliqueId>,
     /// The update that built this clique.
     pub generation: u64,
 }
@@ -79,14 +94,21 @@ impl Clique {
 /// The cliques, the roots and the clique of every variable.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct BayesTree {
+    /// The cliques by [`CliqueId`]; `None` for a removed clique whose id is
+    /// in `free`.
     cliques: Vec<Option<Clique>>,
-    free: Vec<usize>,
+    free: Vec<CliqueId>,
     /// Root cliques (one per connected part).
-    pub roots: Vec<usize>,
-    /// Clique whose frontal variables include each variable ([`NONE`] if none).
-    pub var_clique: Vec<usize>,
-    /// Scratch: clique-local position or offset of a variable.
-    scratch: Vec<usize>,
+    roots: Vec<CliqueId>,
+    /// Clique whose frontal variables include each variable (by slot), if
+    /// the variable is in the tree.
+    var_clique: Vec<Option<CliqueId>>,
+    /// Scratch by slot: a variable's index among the top's variables,
+    /// `None` outside [`BayesTree::eliminate_top`].
+    local: Vec<Option<usize>>,
+    /// Scratch by slot: a variable's first row and column in the clique
+    /// matrix being built, `None` outside [`eliminate_clique`].
+    first_rows: Vec<Option<usize>>,
     /// Storage of the clique matrices removed by the current update, by
     /// capacity, reused for the cliques it builds.
     buffers: Buffers,
@@ -109,19 +131,21 @@ pub(crate) struct TopProblem<'a> {
     /// Linearised factors whose variables are all in `vars`.
     pub factors: Vec<&'a LinearFactor>,
     /// Orphaned subtrees, whose separators are in `vars`.
-    pub orphans: Vec<usize>,
+    pub orphans: Vec<CliqueId>,
 }
 
 /// One source of information in the re-elimination.
 #[derive(Clone, Copy)]
 enum Item {
     Factor(usize),
-    Orphan(usize),
+    Orphan(CliqueId),
 }
 
 /// The symbolic elimination of the top: the information sources, those
 /// assigned to each local variable, the cliques and the clique of each
-/// local variable.
+/// local variable. A local variable is an index into the top's variables;
+/// a symbolic clique is an index into `symbolic` (children after their
+/// parent), which becomes a [`CliqueId`] when the clique is built.
 #[derive(Clone, Copy)]
 struct Structure<'a> {
     items: &'a [Item],
@@ -140,8 +164,9 @@ struct SymbolicClique {
 impl BayesTree {
     /// Registers variables up to index `n - 1`.
     pub fn grow(&mut self, n: usize) {
-        self.var_clique.resize(n, NONE);
-        self.scratch.resize(n, NONE);
+        self.var_clique.resize(n, None);
+        self.local.resize(n, None);
+        self.first_rows.resize(n, None);
     }
 
     /// Number of live cliques.
@@ -150,24 +175,30 @@ impl BayesTree {
     }
 
     /// Whether `id` names a clique of the tree.
-    pub fn is_live(&self, id: usize) -> bool {
-        self.cliques.get(id).is_some_and(Option::is_some)
+    pub fn is_live(&self, id: CliqueId) -> bool {
+        self.cliques.get(id.0).is_some_and(Option::is_some)
     }
 
     /// The clique `id`.
-    pub fn clique(&self, id: usize) -> &Clique {
-        self.cliques[id]
+    pub fn clique(&self, id: CliqueId) -> &Clique {
+        self.cliques[id.0]
             .as_ref()
             .unwrap_or_else(|| unreachable!("clique {id} is live"))
     }
 
-    fn allocate(&mut self) -> usize {
+    /// The clique whose frontal variables include variable `v` (a slot),
+    /// `None` if `v` is not in the tree.
+    pub fn clique_of(&self, v: usize) -> Option<CliqueId> {
+        self.var_clique.get(v).copied().flatten()
+    }
+
+    fn allocate(&mut self) -> CliqueId {
         self.live += 1;
         match self.free.pop() {
             Some(id) => id,
             None => {
                 self.cliques.push(None);
-                self.cliques.len() - 1
+                CliqueId(self.cliques.len() - 1)
             }
         }
     }
@@ -175,28 +206,27 @@ impl BayesTree {
     /// Removes every clique on the path from the cliques of `affected` to
     /// their roots. Returns the frontal variables of the removed cliques and
     /// the orphans (children of removed cliques that remain, now detached).
-    pub fn remove_top(&mut self, affected: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    pub fn remove_top(&mut self, affected: &[usize]) -> (Vec<usize>, Vec<CliqueId>) {
         let mut removed = Vec::new();
         for &v in affected {
-            let mut c = self.var_clique[v];
-            while c != NONE {
-                let Some(clique) = self.cliques[c].take() else {
+            let mut next = self.var_clique[v];
+            while let Some(c) = next {
+                let Some(clique) = self.cliques[c.0].take() else {
                     break;
                 };
-                let parent = clique.parent.unwrap_or(NONE);
+                next = clique.parent;
                 removed.push((c, clique));
-                c = parent;
             }
         }
         let mut top_vars = Vec::new();
         let mut orphans = Vec::new();
         for (id, clique) in &removed {
             for &v in &clique.frontals {
-                self.var_clique[v] = NONE;
+                self.var_clique[v] = None;
                 top_vars.push(v);
             }
             for &child in &clique.children {
-                if let Some(orphan) = self.cliques[child].as_mut() {
+                if let Some(orphan) = self.cliques[child.0].as_mut() {
                     orphan.parent = None;
                     orphans.push(child);
                 }
@@ -207,7 +237,7 @@ impl BayesTree {
         for (_, clique) in removed {
             self.buffers.give(clique.matrix.data.into());
         }
-        self.roots.retain(|&r| self.cliques[r].is_some());
+        self.roots.retain(|r| self.cliques[r.0].is_some());
         (top_vars, orphans)
     }
 
@@ -226,24 +256,28 @@ impl BayesTree {
     ) -> Eliminated {
         let m = top.vars.len();
         for (l, &v) in top.vars.iter().enumerate() {
-            self.scratch[v] = l;
+            self.local[v] = Some(l);
         }
+        let local = |local: &[Option<usize>], v: usize| {
+            local[v].unwrap_or_else(|| unreachable!("variable {v} is in the top"))
+        };
         let mut items = Vec::with_capacity(top.factors.len() + top.orphans.len());
         let mut starts = Vec::with_capacity(items.capacity() + 1);
         let mut flat = Vec::new();
         starts.push(0);
         for (i, f) in top.factors.iter().enumerate() {
             items.push(Item::Factor(i));
-            flat.extend(f.vars.iter().map(|&v| self.scratch[v]));
+            flat.extend(f.vars.iter().map(|&v| local(&self.local, v)));
             starts.push(flat.len());
         }
         for &o in &top.orphans {
             items.push(Item::Orphan(o));
-            flat.extend(self.clique(o).separator.iter().map(|&v| self.scratch[v]));
+            let separator = &self.clique(o).separator;
+            flat.extend(separator.iter().map(|&v| local(&self.local, v)));
             starts.push(flat.len());
         }
         for &v in &top.vars {
-            self.scratch[v] = NONE;
+            self.local[v] = None;
         }
         let item_vars: Vec<&[usize]> = starts.windows(2).map(|w| &flat[w[0]..w[1]]).collect();
         let last_local: Vec<bool> = top.vars.iter().map(|&v| last[v]).collect();
@@ -283,8 +317,8 @@ impl BayesTree {
             symbolic,
             clique_of,
         } = *structure;
-        let ids: Vec<usize> = symbolic.iter().map(|_| self.allocate()).collect();
-        let mut children: Vec<Vec<usize>> = vec![Vec::new(); symbolic.len()];
+        let ids: Vec<CliqueId> = symbolic.iter().map(|_| self.allocate()).collect();
+        let mut children: Vec<Vec<CliqueId>> = vec![Vec::new(); symbolic.len()];
         for (s, sc) in symbolic.iter().enumerate() {
             if let Some(p) = sc.parent {
                 children[p].push(ids[s]);
@@ -294,13 +328,13 @@ impl BayesTree {
             for &i in list {
                 if let Item::Orphan(o) = items[i] {
                     children[clique_of[l]].push(o);
-                    if let Some(orphan) = self.cliques[o].as_mut() {
+                    if let Some(orphan) = self.cliques[o.0].as_mut() {
                         orphan.parent = Some(ids[clique_of[l]]);
                     }
                 }
             }
         }
-        let mut scratch = std::mem::take(&mut self.scratch);
+        let mut first_rows = std::mem::take(&mut self.first_rows);
         let mut buffers = std::mem::take(&mut self.buffers);
         let mut regularized = Vec::new();
         for s in (0..symbolic.len()).rev() {
@@ -318,7 +352,7 @@ impl BayesTree {
                 .chain(
                     children[s]
                         .iter()
-                        .filter_map(|&c| self.cliques[c].as_ref())
+                        .filter_map(|&c| self.cliques[c.0].as_ref())
                         .map(Source::Marginal),
                 )
                 .collect();
@@ -328,7 +362,7 @@ impl BayesTree {
                 &sources,
                 dims,
                 factorization,
-                &mut scratch,
+                &mut first_rows,
                 &mut buffers,
             );
             regularized.extend(reg);
@@ -336,14 +370,14 @@ impl BayesTree {
             clique.children = std::mem::take(&mut children[s]);
             clique.generation = generation;
             for &v in &clique.frontals {
-                self.var_clique[v] = ids[s];
+                self.var_clique[v] = Some(ids[s]);
             }
             if clique.parent.is_none() {
                 self.roots.push(ids[s]);
             }
-            self.cliques[ids[s]] = Some(clique);
+            self.cliques[ids[s].0] = Some(clique);
         }
-        self.scratch = scratch;
+        self.first_rows = first_rows;
         buffers.clear();
         self.buffers = buffers;
         Eliminated {
@@ -375,7 +409,7 @@ impl BayesTree {
     ) -> usize {
         let mut solved = 0;
         let mut changed = vec![false; offsets.len() - 1];
-        let mut stack: Vec<usize> = self.roots.clone();
+        let mut stack: Vec<CliqueId> = self.roots.clone();
         let mut rhs = Vec::new();
         let mut separator_delta = Vec::new();
         while let Some(c) = stack.pop() {
@@ -454,10 +488,10 @@ impl BayesTree {
     /// `None` if `v` has no clique.
     pub fn path_delta(&self, v: usize, dims: &[usize]) -> Option<Vec<f64>> {
         let mut path = Vec::new();
-        let mut c = *self.var_clique.get(v)?;
-        while c != NONE {
+        let mut next = self.clique_of(v);
+        while let Some(c) = next {
             path.push(c);
-            c = self.clique(c).parent.unwrap_or(NONE);
+            next = self.clique(c).parent;
         }
         let mut solved: Vec<(usize, usize)> = Vec::new();
         let mut values = Vec::new();
@@ -495,13 +529,14 @@ fn symbolic_separators(
     let m = order.len();
     let mut separators: Vec<Vec<usize>> = vec![Vec::new(); m];
     let mut etree_children: Vec<Vec<usize>> = vec![Vec::new(); m];
-    let mut mark = vec![NONE; m];
+    // The position of the last variable whose separator took each variable.
+    let mut mark: Vec<Option<usize>> = vec![None; m];
     for (p, &v) in order.iter().enumerate() {
-        mark[v] = p;
+        mark[v] = Some(p);
         let mut sep = Vec::new();
         let mut add = |l: usize, sep: &mut Vec<usize>| {
-            if mark[l] != p {
-                mark[l] = p;
+            if mark[l] != Some(p) {
+                mark[l] = Some(p);
                 sep.push(l);
             }
         };
@@ -529,15 +564,18 @@ fn symbolic_separators(
 /// clique's variables. Children always come after their parent. Returns
 /// the cliques and the clique of every local variable.
 fn build_cliques(order: &[usize], separators: &[Vec<usize>]) -> (Vec<SymbolicClique>, Vec<usize>) {
+    let grouped = |clique: Option<usize>| {
+        clique.unwrap_or_else(|| unreachable!("a variable is grouped before those it separates"))
+    };
     let mut cliques: Vec<SymbolicClique> = Vec::new();
-    let mut clique_of = vec![NONE; order.len()];
+    let mut clique_of = vec![None; order.len()];
     for &v in order.iter().rev() {
         let sep = &separators[v];
-        let target = sep.first().map(|&parent| clique_of[parent]);
+        let target = sep.first().map(|&parent| grouped(clique_of[parent]));
         match target {
             Some(pc) if cliques[pc].frontals.len() + cliques[pc].separator.len() == sep.len() => {
                 cliques[pc].frontals.push(v);
-                clique_of[v] = pc;
+                clique_of[v] = Some(pc);
             }
             _ => {
                 cliques.push(SymbolicClique {
@@ -545,14 +583,14 @@ fn build_cliques(order: &[usize], separators: &[Vec<usize>]) -> (Vec<SymbolicCli
                     separator: sep.clone(),
                     parent: target,
                 });
-                clique_of[v] = cliques.len() - 1;
+                clique_of[v] = Some(cliques.len() - 1);
             }
         }
     }
     for c in &mut cliques {
         c.frontals.reverse();
     }
-    (cliques, clique_of)
+    (cliques, clique_of.into_iter().map(grouped).collect())
 }
 
 /// Spare matrix storage, by capacity.
@@ -645,8 +683,10 @@ fn marginal_blocks<'a>(
 
 /// Builds the clique of `frontals | separator` from its information
 /// sources with `factorization`; returns it with the regularised frontal
-/// variables. `scratch` is [`NONE`] for every variable on entry and on
-/// return; the clique matrix is built in storage from `buffers`.
+/// variables. `first_rows` is `None` for every variable on entry and on
+/// return (it holds the first row of each of the clique's variables while
+/// the matrix is assembled); the clique matrix is built in storage from
+/// `buffers`.
 #[allow(clippy::too_many_arguments)]
 fn eliminate_clique(
     frontals: Vec<usize>,
@@ -654,21 +694,21 @@ fn eliminate_clique(
     sources: &[Source<'_>],
     dims: &[usize],
     factorization: Factorization,
-    scratch: &mut [usize],
+    first_rows: &mut [Option<usize>],
     buffers: &mut Buffers,
 ) -> (Clique, Vec<usize>) {
     let mut n = 0;
     for &v in frontals.iter().chain(&separator) {
-        scratch[v] = n;
+        first_rows[v] = Some(n);
         n += dims[v];
     }
     let fd: usize = frontals.iter().map(|&v| dims[v]).sum();
     let eliminated = match factorization {
-        Factorization::Cholesky => eliminate_information(n, fd, sources, dims, scratch, buffers),
-        Factorization::Qr => eliminate_jacobian(n, fd, sources, dims, scratch, buffers),
+        Factorization::Cholesky => eliminate_information(n, fd, sources, dims, first_rows, buffers),
+        Factorization::Qr => eliminate_jacobian(n, fd, sources, dims, first_rows, buffers),
     };
     for &v in frontals.iter().chain(&separator) {
-        scratch[v] = NONE;
+        first_rows[v] = None;
     }
     let mut regularized = Vec::new();
     if !eliminated.regularized.is_empty() {
@@ -744,7 +784,7 @@ fn eliminate_information(
     fd: usize,
     sources: &[Source<'_>],
     dims: &[usize],
-    position: &[usize],
+    position: &[Option<usize>],
     buffers: &mut Buffers,
 ) -> EliminatedClique {
     let mut storage = buffers.take_stale(n * n);
@@ -805,7 +845,7 @@ fn eliminate_jacobian(
     fd: usize,
     sources: &[Source<'_>],
     dims: &[usize],
-    position: &[usize],
+    position: &[Option<usize>],
     buffers: &mut Buffers,
 ) -> EliminatedClique {
     let source_rows: usize = sources
@@ -825,7 +865,7 @@ fn eliminate_jacobian(
         let height = a.nrows();
         for (v, start, dim) in blocks {
             stacked
-                .view_mut((row, position[v]), (height, dim))
+                .view_mut((row, first_row(position, v)), (height, dim))
                 .copy_from(&a.columns(start, dim));
         }
         stacked.view_mut((row, n), (height, 1)).copy_from(&b);
@@ -891,7 +931,7 @@ struct Target<'a> {
     data: &'a mut [f64],
     rhs: &'a mut [f64],
     n: usize,
-    position: &'a [usize],
+    position: &'a [Option<usize>],
     /// Scratch: `(first target row, first source row, dimension)` of each
     /// variable of the source being added.
     blocks: Vec<(usize, usize, usize)>,
@@ -914,13 +954,14 @@ impl Target<'_> {
         let position = self.position;
         self.blocks.clear();
         for (v, start, dim) in blocks {
+            let row = first_row(position, v);
             // Variables adjacent in both the source and the target are
             // added as one block (longer runs for the inner loops).
             match self.blocks.last_mut() {
-                Some((to, from, d)) if *to + *d == position[v] && *from + *d == start => {
+                Some((to, from, d)) if *to + *d == row && *from + *d == start => {
                     *d += dim;
                 }
-                _ => self.blocks.push((position[v], start, dim)),
+                _ => self.blocks.push((row, start, dim)),
             }
         }
         let data = &mut *self.data;
@@ -951,6 +992,13 @@ impl Target<'_> {
             }
         }
     }
+}
+
+/// The first row (and column) of variable `v` in the clique matrix being
+/// assembled, from the `position` that [`eliminate_clique`] sets for the
+/// clique's variables.
+fn first_row(position: &[Option<usize>], v: usize) -> usize {
+    position[v].unwrap_or_else(|| unreachable!("variable {v} is in the clique"))
 }
 
 /// `to += from`, elementwise over the common length.
@@ -1036,7 +1084,7 @@ mod tests {
             &sources,
             &dims,
             factorization,
-            &mut [NONE; 3],
+            &mut [None; 3],
             &mut Buffers::default(),
         )
     }
