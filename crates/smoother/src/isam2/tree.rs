@@ -37,6 +37,12 @@ use std::collections::BTreeMap;
 /// the same clique only as long as [`BayesTree::is_live`] holds and its
 /// [`Clique::generation`] is unchanged.
 ///
+/// A variable without a clique is `None` in an `Option<CliqueId>` rather
+/// than a sentinel id, as the check is off the hot paths: a variable's
+/// clique is read once per variable or once per clique on a path to a
+/// root, never in the dense elimination loops (and the `Option` first rows
+/// of a clique's variables once per variable block).
+///
 /// Variables are named by their slot (a bare `usize`, the index of the
 /// engine's per-variable arrays, as everywhere in iSAM2); the indices local
 /// to one elimination (a variable's place among the top's variables, a
