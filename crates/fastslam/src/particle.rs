@@ -235,9 +235,16 @@ impl Particle {
             candidates.resize_with(observations.len(), Vec::new);
         }
         let candidates = &mut candidates[..observations.len()];
+        // FastSLAM 2.0 decides a maximum-likelihood association at a pose
+        // drawn from each candidate's own proposal (Probabilistic Robotics
+        // table 13.3); Monte Carlo keeps the pose-marginal likelihoods, which
+        // its exact importance weights need (see above).
+        let per_candidate =
+            config.version == FastSlamVersion::V2 && config.association.rule != Rule::MonteCarlo;
         for (found, o) in candidates.iter_mut().zip(observations) {
             found.clear();
-            self.candidates(pose, pose_covariance, &o.z, ctx, nearby, found);
+            let sampler = per_candidate.then_some(&mut *rng);
+            self.candidates(pose, pose_covariance, &o.z, ctx, nearby, found, sampler);
         }
         let candidates = &*candidates;
         let log_p0 = config.new_landmark_log_likelihood;
@@ -266,8 +273,16 @@ impl Particle {
     }
 
     /// Appends to `found` the landmarks near the observation's inverse-model
-    /// position, each with `log N(nu; 0, H_x Sigma H_x^T + H_m P H_m^T + Q)`.
-    fn candidates<M, S>(
+    /// position, each with its likelihood. Without `sampler` that is the
+    /// pose-marginal `log N(nu; 0, H_x Sigma H_x^T + H_m P H_m^T + Q)` at
+    /// `pose` (FastSLAM 1.0, whose `Sigma` is zero, and Monte Carlo
+    /// association). With it, Probabilistic Robotics table 13.3 (lines
+    /// 6-10): the proposal updated by this observation of this landmark
+    /// alone, a pose `x_j` drawn from it, and `log N(z; h(m_j, x_j), H_m P
+    /// H_m^T + Q)` at `x_j`, so that vague odometry does not make every
+    /// landmark look unlikely.
+    #[allow(clippy::too_many_arguments)]
+    fn candidates<M, S, R>(
         &self,
         pose: &Se2,
         pose_covariance: &Matrix3<f64>,
@@ -275,8 +290,10 @@ impl Particle {
         ctx: &StepContext<'_, M, S>,
         nearby: &mut Nearby,
         found: &mut Vec<Candidate>,
+        mut sampler: Option<&mut R>,
     ) where
         S: MeasurementModel<3, 2, 2, Pose = Se2>,
+        R: Rng + ?Sized,
     {
         let Some(guess) = ctx.measurement.inverse(pose, z) else {
             return;
@@ -287,10 +304,29 @@ impl Particle {
                 let (predicted, h_pose, h_landmark) =
                     ctx.measurement.predict_with_jacobians(pose, &landmark.mean);
                 let innovation = ctx.measurement.residual(z, &predicted);
-                let s = h_pose * pose_covariance * h_pose.transpose()
-                    + h_landmark * landmark.covariance * h_landmark.transpose()
-                    + q;
-                if let Some((log_likelihood, _)) = log_gaussian(&innovation, &s) {
+                let measurement_cov = h_landmark * landmark.covariance * h_landmark.transpose() + q;
+                let s = h_pose * pose_covariance * h_pose.transpose() + measurement_cov;
+                let Some((marginal, s_inv)) = log_gaussian(&innovation, &s) else {
+                    return;
+                };
+                let log_likelihood = match sampler.as_deref_mut() {
+                    None => Some(marginal),
+                    Some(rng) => {
+                        let gain = pose_covariance * h_pose.transpose() * s_inv;
+                        let i_kh = Matrix3::identity() - gain * h_pose;
+                        let covariance = i_kh * pose_covariance * i_kh.transpose()
+                            + gain * measurement_cov * gain.transpose();
+                        let xi = gain * innovation + sample_semidefinite(&covariance, rng);
+                        let drawn = pose.retract(&xi);
+                        let (z_hat, _, h_m) = ctx
+                            .measurement
+                            .predict_with_jacobians(&drawn, &landmark.mean);
+                        let nu = ctx.measurement.residual(z, &z_hat);
+                        let q_j = h_m * landmark.covariance * h_m.transpose() + q;
+                        log_gaussian(&nu, &q_j).map(|(l, _)| l)
+                    }
+                };
+                if let Some(log_likelihood) = log_likelihood {
                     found.push(Candidate { id, log_likelihood });
                     nearby.remember(id, landmark);
                 }
