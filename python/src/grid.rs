@@ -148,6 +148,7 @@ pub fn gridslam<'py>(
         times,
         time_s,
         relations: score,
+        ..
     } = run;
     let counts = filter.counts();
     let d = PyDict::new(py);

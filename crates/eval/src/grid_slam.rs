@@ -1,10 +1,12 @@
 //! One run of grid FastSLAM over a laser stream, timed and scored by the
-//! relations metric: the path that `diptych gridslam` and the Python
-//! package share.
+//! relations metric (and by the ATE on a simulated world): the path that
+//! `diptych gridslam` and the Python package share.
 
 use crate::EvalError;
+use crate::ScoreSettings;
 use crate::relations::{RelationsScore, relations_score};
-use crate::scoring::pose_times;
+use crate::results::TrajectoryScore;
+use crate::scoring::{pose_times, score_estimate};
 use diptych_core::{Estimate, OnlineEstimator, Stream};
 use diptych_datasets::relations::Relation;
 use diptych_fastslam::{GridFastSlam, GridFastSlamConfig};
@@ -23,6 +25,25 @@ pub struct GridSlamRun {
     pub time_s: f64,
     /// The relations metric of the trajectory, when relations were given.
     pub relations: Option<RelationsScore>,
+    /// The trajectory's ATE, where the stream has true poses (a
+    /// simulated world).
+    pub ate: Option<TrajectoryScore>,
+}
+
+/// The ATE of a laser run's trajectory against the stream's true poses
+/// (`None` without them), scored as every other estimate is.
+pub(crate) fn laser_run_ate(
+    stream: &Stream,
+    estimate: &Estimate,
+) -> Result<Option<TrajectoryScore>, EvalError> {
+    Ok(score_estimate(
+        stream,
+        &estimate.trajectory,
+        &[],
+        None,
+        &ScoreSettings::default(),
+    )?
+    .ate)
 }
 
 /// A grid FastSLAM filter with `config`, reset on `stream` and ready for
@@ -69,11 +90,13 @@ pub fn run_grid_fastslam(
     let relations = relations
         .map(|r| relations_score(&times, &estimate.trajectory, r))
         .transpose()?;
+    let ate = laser_run_ate(stream, &estimate)?;
     Ok(GridSlamRun {
         filter,
         estimate,
         times,
         time_s,
         relations,
+        ate,
     })
 }

@@ -3,7 +3,9 @@
 //! any other caller (the Python package, the comparison runner).
 
 use crate::EvalError;
+use crate::grid_slam::laser_run_ate;
 use crate::relations::{RelationsScore, relations_score};
+use crate::results::TrajectoryScore;
 use crate::scoring::pose_times;
 use diptych_core::{Estimate, OnlineEstimator, Stream};
 use diptych_datasets::relations::Relation;
@@ -29,6 +31,9 @@ pub struct LaserSlamRun {
     /// The relations metric of scan-matching odometry alone (the front
     /// end's poses), when relations were given.
     pub local_relations: Option<RelationsScore>,
+    /// The trajectory's ATE, where the stream has true poses (a
+    /// simulated world).
+    pub ate: Option<TrajectoryScore>,
 }
 
 /// Runs the laser pose graph with `config` over `stream`, calling
@@ -67,6 +72,7 @@ pub fn run_laser_pose_graph(
     };
     let relations_metric = score(&estimate.trajectory)?;
     let local_relations = score(&graph.local_trajectory())?;
+    let ate = laser_run_ate(stream, &estimate)?;
     Ok(LaserSlamRun {
         graph,
         estimate,
@@ -75,5 +81,6 @@ pub fn run_laser_pose_graph(
         time_s,
         relations: relations_metric,
         local_relations,
+        ate,
     })
 }

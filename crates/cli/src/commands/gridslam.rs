@@ -8,9 +8,7 @@ use diptych_datasets::relations::read_relations_file;
 use diptych_datasets::tum::write_trajectory_file;
 use diptych_eval::relations::RelationsScore;
 use diptych_eval::results::TrajectoryScore;
-use diptych_eval::{
-    GridSlamRun, ScoreSettings, peak_memory_bytes, run_grid_fastslam, score_estimate,
-};
+use diptych_eval::{GridSlamRun, peak_memory_bytes, run_grid_fastslam};
 use diptych_fastslam::{GridFastSlamConfig, Proposal};
 use serde::Serialize;
 use std::path::Path;
@@ -107,20 +105,8 @@ pub fn run(args: &GridslamArgs) -> Result<(), CliError> {
         times,
         time_s,
         relations,
+        ate,
     } = run;
-    let ate = if stream.truth.is_some() {
-        score_estimate(
-            stream,
-            &estimate.trajectory,
-            &[],
-            None,
-            &ScoreSettings::default(),
-        )
-        .map_err(|e| CliError::msg(format!("{name}: {e}")))?
-        .ate
-    } else {
-        None
-    };
     let best = filter
         .best()
         .ok_or_else(|| CliError::msg(format!("{name}: no particle")))?;

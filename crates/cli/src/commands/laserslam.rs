@@ -9,9 +9,7 @@ use diptych_datasets::relations::read_relations_file;
 use diptych_datasets::tum::write_trajectory_file;
 use diptych_eval::relations::RelationsScore;
 use diptych_eval::results::TrajectoryScore;
-use diptych_eval::{
-    LaserSlamRun, ScoreSettings, peak_memory_bytes, run_laser_pose_graph, score_estimate,
-};
+use diptych_eval::{LaserSlamRun, peak_memory_bytes, run_laser_pose_graph};
 use diptych_laser::{LocalSlamConfig, MatchConfig};
 use diptych_laser_graph::{Backend, LaserPoseGraphConfig};
 use serde::Serialize;
@@ -117,21 +115,9 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
         time_s,
         relations,
         local_relations,
+        ate,
         ..
     } = run;
-    let ate = if stream.truth.is_some() {
-        score_estimate(
-            stream,
-            &estimate.trajectory,
-            &[],
-            None,
-            &ScoreSettings::default(),
-        )
-        .map_err(|e| CliError::msg(format!("{name}: {e}")))?
-        .ate
-    } else {
-        None
-    };
     if let Some(base) = &args.map {
         let grid = graph
             .render_map()
