@@ -4,23 +4,13 @@
 //! closes the loop, beats the motion proposal at the same particle count
 //! and raw odometry; scan-matched odometry beats raw odometry.
 
+mod corridor;
+
+use corridor::{corridor, loop_relations_error as relations_error};
 use diptych_core::{OnlineEstimator, Stream};
-use diptych_datasets::laser_simulator::{
-    LaserSimConfig, LaserWorld, simulate_laser, truth_relations,
-};
-use diptych_eval::{pose_times, relations_score};
 use diptych_fastslam::{GridFastSlam, GridFastSlamConfig, Proposal};
 use diptych_geometry::Se2;
 use diptych_models::MotionModel;
-
-fn corridor(seed: u64, noise_scale: f64) -> Stream {
-    let config = LaserSimConfig {
-        seed,
-        noise_scale,
-        ..LaserSimConfig::default()
-    };
-    simulate_laser(&LaserWorld::corridor_loop(), &config).expect("simulates")
-}
 
 fn run(stream: &Stream, proposal: Proposal, particles: usize, seed: u64) -> Vec<Se2> {
     let config = GridFastSlamConfig {
@@ -48,19 +38,6 @@ fn odometry(stream: &Stream) -> Vec<Se2> {
         poses.push(pose);
     }
     poses
-}
-
-/// Mean absolute translational relations error (m) of `trajectory` over the
-/// simulator's exact relations that span at least 60 s (the revisits within
-/// 1 m: the loop closure, which a filter must get right).
-fn relations_error(stream: &Stream, trajectory: &[Se2]) -> f64 {
-    let mut relations = truth_relations(stream, 60.0, 1.0);
-    relations.retain(|r| r.t2 - r.t1 >= 60.0);
-    assert!(relations.len() > 20, "{} loop relations", relations.len());
-    relations_score(&pose_times(stream), trajectory, &relations)
-        .expect("scores")
-        .abs_translation_m
-        .mean
 }
 
 #[test]

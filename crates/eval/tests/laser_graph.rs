@@ -4,38 +4,15 @@
 //! it closes the loop (with either back end), beats scan-matching
 //! odometry alone, and a false closure added by hand is down-weighted.
 
+mod corridor;
+
+use corridor::{corridor, loop_relations_error};
 use diptych_core::{OnlineEstimator, Stream};
-use diptych_datasets::laser_simulator::{
-    LaserSimConfig, LaserWorld, simulate_laser, truth_relations,
-};
-use diptych_eval::{
-    ScoreSettings, pose_times, relations_score, run_laser_pose_graph, score_estimate,
-};
+use diptych_eval::{ScoreSettings, run_laser_pose_graph, score_estimate};
 use diptych_geometry::Se2;
 use diptych_laser::RelativeConstraint;
 use diptych_laser_graph::{Backend, LaserPoseGraph, LaserPoseGraphConfig};
 use nalgebra::Matrix3;
-
-fn corridor(seed: u64) -> Stream {
-    let config = LaserSimConfig {
-        seed,
-        noise_scale: 3.0,
-        ..LaserSimConfig::default()
-    };
-    simulate_laser(&LaserWorld::corridor_loop(), &config).expect("simulates")
-}
-
-/// Mean absolute translational relations error (m) over the relations
-/// spanning at least 60 s (the revisits of the loop).
-fn loop_error(stream: &Stream, trajectory: &[Se2]) -> f64 {
-    let mut relations = truth_relations(stream, 60.0, 1.0);
-    relations.retain(|r| r.t2 - r.t1 >= 60.0);
-    assert!(relations.len() > 20, "{} loop relations", relations.len());
-    relations_score(&pose_times(stream), trajectory, &relations)
-        .expect("scores")
-        .abs_translation_m
-        .mean
-}
 
 fn ate(stream: &Stream, trajectory: &[Se2]) -> f64 {
     score_estimate(stream, trajectory, &[], None, &ScoreSettings::default())
@@ -47,7 +24,7 @@ fn ate(stream: &Stream, trajectory: &[Se2]) -> f64 {
 
 #[test]
 fn the_pose_graph_closes_the_loop_and_beats_scan_matching_alone() {
-    let stream = corridor(3);
+    let stream = corridor(3, 3.0);
     for backend in [Backend::Isam2, Backend::Batch] {
         let config = LaserPoseGraphConfig {
             backend,
@@ -55,8 +32,8 @@ fn the_pose_graph_closes_the_loop_and_beats_scan_matching_alone() {
         };
         let run = run_laser_pose_graph(&stream, config, None, |_, _| {}).expect("runs");
         let counts = run.graph.counts();
-        let graph = loop_error(&stream, &run.estimate.trajectory);
-        let local = loop_error(&stream, &run.graph.local_trajectory());
+        let graph = loop_relations_error(&stream, &run.estimate.trajectory);
+        let local = loop_relations_error(&stream, &run.graph.local_trajectory());
         let (graph_ate, local_ate) = (
             ate(&stream, &run.estimate.trajectory),
             ate(&stream, &run.graph.local_trajectory()),
@@ -83,7 +60,7 @@ fn the_pose_graph_closes_the_loop_and_beats_scan_matching_alone() {
 
 #[test]
 fn a_false_loop_closure_is_down_weighted() {
-    let stream = corridor(3);
+    let stream = corridor(3, 3.0);
     let mut graph = LaserPoseGraph::new(LaserPoseGraphConfig::default()).expect("config");
     graph.reset(&stream).expect("laser stream");
     let half = stream.steps.len() / 2;
@@ -117,7 +94,7 @@ fn a_false_loop_closure_is_down_weighted() {
         .expect("the injected closure");
     assert!(injected.weight < 0.01, "weight {}", injected.weight);
     let trajectory = graph.estimate().trajectory;
-    let error = loop_error(&stream, &trajectory);
+    let error = loop_relations_error(&stream, &trajectory);
     let ate = ate(&stream, &trajectory);
     assert!(error < 0.1, "loop error {error} m");
     assert!(ate < 0.1, "ATE {ate} m");
