@@ -3,14 +3,11 @@ the embedded graphs (tests/cli.rs: tinygrid3d certified from every start,
 pose2example certified and re-certified from its own optimum, landmarks and
 disconnected graphs refused), under the names of its JSON."""
 
-import threading
-import time
-
 import numpy as np
 import pytest
 
 import diptych
-from conftest import assert_relative
+from conftest import assert_relative, assert_runs_beside
 
 # SE-Sync costs (no 1/2, isotropic weights) of the certified optima, as
 # `diptych certify <name> --json` prints them.
@@ -88,22 +85,10 @@ def test_bad_input_raises_the_command_lines_errors():
 
 def test_another_thread_runs_while_a_graph_is_certified():
     graph = diptych.datasets.load("intel")
-    span = {}
+    results = []
 
-    def solve():
-        span["start"] = time.perf_counter()
-        span["result"] = diptych.certify(graph)
-        span["end"] = time.perf_counter()
+    def certify():
+        results.append(diptych.certify(graph))
 
-    worker = threading.Thread(target=solve)
-    worker.start()
-    stamps = []
-    while worker.is_alive():
-        stamps.append(time.perf_counter())
-        time.sleep(0.001)
-    worker.join()
-    assert span["result"]["certified"]
-    length = span["end"] - span["start"]
-    middle = [t for t in stamps if span["start"] + 0.25 * length < t < span["end"] - 0.25 * length]
-    assert length > 0.05
-    assert len(middle) >= 5
+    assert_runs_beside(certify)
+    assert all(r["certified"] for r in results)
