@@ -609,13 +609,16 @@ impl Buffers {
         self.0.entry(buffer.capacity()).or_default().push(buffer);
     }
 
-    /// The smallest spare buffer with room for `len` numbers, as it was
-    /// given, or a new empty one with a quarter more room (a clique often
-    /// grows a little when it is rebuilt).
+    /// The smallest spare buffer with room for `len` numbers and at most
+    /// half as much again, as it was given, or a new empty one with a
+    /// quarter more room (a clique often grows a little when it is
+    /// rebuilt). The bound keeps a small clique from holding the storage of
+    /// a large one for as long as it lives: a clique matrix keeps its
+    /// buffer's whole capacity.
     fn spare(&mut self, len: usize) -> Vec<f64> {
         let spare = self
             .0
-            .range_mut(len..)
+            .range_mut(len..=len + len / 2)
             .next()
             .and_then(|(&capacity, list)| {
                 let buffer = list.pop();
