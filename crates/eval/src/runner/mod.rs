@@ -126,13 +126,19 @@ pub fn run_part(
         )));
     }
     let first = prepare_stream(source, config, 0)?;
-    let streams: Vec<Stream> = runs
+    // Run 0 reads `first` itself: a recorded drive is not copied once more.
+    let others: Vec<Option<Stream>> = runs
         .par_iter()
-        .map(|&r| match r {
-            0 => Ok(first.clone()),
-            _ => prepare_stream(source, config, r),
+        .map(|&r| {
+            (r != 0)
+                .then(|| prepare_stream(source, config, r))
+                .transpose()
         })
         .collect::<Result<_, _>>()?;
+    let streams: Vec<&Stream> = others
+        .iter()
+        .map(|s| s.as_ref().unwrap_or(&first))
+        .collect();
     let steps = first.steps.len();
     if streams.iter().any(|s| s.steps.len() != steps) {
         return Err(EvalError::Config("runs differ in number of steps".into()));
@@ -146,13 +152,13 @@ pub fn run_part(
     let per_run: Vec<Vec<RunRecord>> = if config.sequential {
         runs.iter()
             .copied()
-            .zip(&streams)
+            .zip(streams.iter().copied())
             .map(one)
             .collect::<Result<_, _>>()?
     } else {
         runs.par_iter()
             .copied()
-            .zip(streams.par_iter())
+            .zip(streams.par_iter().copied())
             .map(one)
             .collect::<Result<_, _>>()?
     };
