@@ -614,6 +614,7 @@ fn laserslam_closes_loops_maps_and_scores_a_simulated_laser_world() {
         "nodes",
         "loop_closures_accepted",
         "loop_closures_rejected",
+        "loop_closures_retracted",
         "longest_isam2_step_s",
         "real_time_factor",
     ] {
@@ -625,6 +626,7 @@ fn laserslam_closes_loops_maps_and_scores_a_simulated_laser_world() {
         v["loop_closures_accepted"].as_u64().expect("closures") > 0,
         "{v}"
     );
+    assert_eq!(v["loop_closures_retracted"], 0, "{v}");
     let relations = v["relations"]["abs_translation_m"]["mean"]
         .as_f64()
         .expect("relations");

@@ -34,6 +34,10 @@ pub struct LaserSlamRun {
     /// The trajectory's ATE, where the stream has true poses (a
     /// simulated world).
     pub ate: Option<TrajectoryScore>,
+    /// Loop closures retracted from the graph (their robust weight fell
+    /// below `LaserPoseGraphConfig::retract_weight`), online or in the
+    /// final solve.
+    pub loop_closures_retracted: usize,
 }
 
 /// Runs the laser pose graph with `config` over `stream`, calling
@@ -73,6 +77,7 @@ pub fn run_laser_pose_graph(
     let relations_metric = score(&estimate.trajectory)?;
     let local_relations = score(&graph.local_trajectory())?;
     let ate = laser_run_ate(stream, &estimate)?;
+    let loop_closures_retracted = graph.counts().closures_retracted;
     Ok(LaserSlamRun {
         graph,
         estimate,
@@ -82,5 +87,6 @@ pub fn run_laser_pose_graph(
         relations: relations_metric,
         local_relations,
         ate,
+        loop_closures_retracted,
     })
 }

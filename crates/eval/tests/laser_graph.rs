@@ -2,7 +2,8 @@
 //! block, odometry noise three times the declared one), scored by the
 //! relations metric against relations from the true poses and by ATE:
 //! it closes the loop (with either back end), beats scan-matching
-//! odometry alone, and a false closure added by hand is down-weighted.
+//! odometry alone, and a false closure added by hand is retracted while the
+//! true ones stay.
 
 mod corridor;
 
@@ -11,7 +12,7 @@ use diptych_core::{OnlineEstimator, Stream};
 use diptych_eval::{ScoreSettings, run_laser_pose_graph, score_estimate};
 use diptych_geometry::Se2;
 use diptych_laser::RelativeConstraint;
-use diptych_laser_graph::{Backend, LaserPoseGraph, LaserPoseGraphConfig};
+use diptych_laser_graph::{Backend, ClosureOrigin, LaserPoseGraph, LaserPoseGraphConfig};
 use nalgebra::Matrix3;
 
 fn ate(stream: &Stream, trajectory: &[Se2]) -> f64 {
@@ -41,6 +42,16 @@ fn the_pose_graph_closes_the_loop_and_beats_scan_matching_alone() {
         let name = backend.name();
         assert!(counts.closures_accepted >= 3, "{name}: {counts:?}");
         assert_eq!(counts.closures_downweighted, 0, "{name}: {counts:?}");
+        assert_eq!(counts.closures_retracted, 0, "{name}: {counts:?}");
+        assert_eq!(run.loop_closures_retracted, 0, "{name}");
+        assert!(
+            run.graph
+                .closures()
+                .iter()
+                .all(|c| !c.retracted && c.absorbed),
+            "{name}: {:?}",
+            run.graph.closures()
+        );
         assert!(graph < 0.1, "{name}: loop error {graph} m, local {local} m");
         assert!(
             graph < 0.5 * local,
@@ -59,7 +70,7 @@ fn the_pose_graph_closes_the_loop_and_beats_scan_matching_alone() {
 }
 
 #[test]
-fn a_false_loop_closure_is_down_weighted() {
+fn a_false_loop_closure_is_retracted_and_the_true_ones_stay() {
     let stream = corridor(3, 3.0);
     let mut graph = LaserPoseGraph::new(LaserPoseGraphConfig::default()).expect("config");
     graph.reset(&stream).expect("laser stream");
@@ -86,13 +97,25 @@ fn a_false_loop_closure_is_down_weighted() {
     }
     graph.finish().expect("solves");
     let counts = graph.counts();
-    assert!(counts.closures_downweighted >= 1, "{counts:?}");
     let injected = graph
         .closures()
         .iter()
-        .find(|c| c.mean_log_likelihood.is_nan())
+        .find(|c| c.origin == ClosureOrigin::Manual)
         .expect("the injected closure");
-    assert!(injected.weight < 0.01, "weight {}", injected.weight);
+    assert!(injected.retracted, "{injected:?}");
+    assert!(injected.weight < 1e-3, "{injected:?}");
+    // The true closures the search found stay.
+    assert_eq!(counts.closures_retracted, 1, "{counts:?}");
+    assert!(counts.closures_accepted >= 3, "{counts:?}");
+    assert!(
+        graph
+            .closures()
+            .iter()
+            .filter(|c| c.origin != ClosureOrigin::Manual)
+            .all(|c| !c.retracted),
+        "{:?}",
+        graph.closures()
+    );
     let trajectory = graph.estimate().trajectory;
     let error = loop_relations_error(&stream, &trajectory);
     let ate = ate(&stream, &trajectory);

@@ -9,7 +9,10 @@
 //! SE2 variable `X(i)` per node, node 0 held fixed at its pose; the local
 //! constraints as plain between factors and the loop closures as between
 //! factors under a robust kernel ([`LaserPoseGraphConfig::kernel`]), so one
-//! false closure bends the graph little. With [`Backend::Isam2`] the graph
+//! false closure bends the graph little; a closure a solve gives
+//! (almost) no weight is retracted, its factor removed from iSAM2 and left
+//! out of the final solve ([`LaserPoseGraphConfig::retract_weight`]). With
+//! [`Backend::Isam2`] the graph
 //! is kept solved online by iSAM2 (one update per node, one more for the
 //! node's closures), and the window of a closure search is the
 //! `LoopClosureConfig::sigmas`-sigma box of iSAM2's marginal covariance of
@@ -94,13 +97,34 @@ pub struct LaserPoseGraphConfig {
     /// A closure whose kernel weight at the final solution is below this
     /// counts as rejected by the back end.
     pub min_weight: f64,
+    /// A closure whose kernel weight at a solve is below this is retracted:
+    /// its factor is removed from iSAM2 (and left out of the final batch
+    /// solve), and it is never restored. A solve judges a closure only
+    /// once it has let the closure act: the final batch solve (run to
+    /// convergence) judges every closure; iSAM2's estimate, after each
+    /// update with closures and before the final solve, judges only the
+    /// closures it once gave a weight of at least `min_weight`
+    /// ([`Closure::absorbed`]). iSAM2 weighs a new closure at the estimate
+    /// before it, where the drift it corrects is a large error, and one
+    /// update at that small weight barely moves the graph; judged there, a
+    /// true closure after a long loop would be retracted.
+    ///
+    /// The default, `1e-3`, is a closure the solve has given up on: the
+    /// weight scales the closure's information, so its standard deviations
+    /// are more than 30 times the measured ones and its pull on the
+    /// solution (`w e` in whitened units) is below 1% of one standard
+    /// deviation. Under DCS with `phi = 1` it is a squared error above
+    /// 62, which a true closure with its covariance reaches with a
+    /// chi-square(3) probability of 2e-13.
+    pub retract_weight: f64,
 }
 
 impl Default for LaserPoseGraphConfig {
     /// The laser crate's local SLAM and loop-closure defaults, iSAM2
     /// (GTSAM's defaults), DCS with `phi = 1` (Agarwal et al. 2013) on the
     /// closures, 2 submaps searched per node at every node, 20 nodes of
-    /// separation, closures below weight 0.1 counted as rejected.
+    /// separation, closures below weight 0.1 counted as rejected and below
+    /// 1e-3 retracted.
     fn default() -> Self {
         Self {
             local: LocalSlamConfig::default(),
@@ -112,6 +136,7 @@ impl Default for LaserPoseGraphConfig {
             min_separation: 20,
             closure_every: 1,
             min_weight: 0.1,
+            retract_weight: 1e-3,
         }
     }
 }
@@ -138,26 +163,51 @@ impl LaserPoseGraphConfig {
         if !(0.0..=1.0).contains(&self.min_weight) {
             return Some("min_weight must be in [0, 1]".into());
         }
+        if !(0.0..=1.0).contains(&self.retract_weight) {
+            return Some("retract_weight must be in [0, 1]".into());
+        }
         None
     }
 }
 
-/// A loop closure the search accepted.
+/// Where a loop closure came from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ClosureOrigin {
+    /// The search of a finished submap accepted it.
+    Search {
+        /// The submap the node's scan was matched to.
+        submap: usize,
+        /// Correlative score per matched point.
+        mean_log_likelihood: f64,
+    },
+    /// It was added by [`LaserPoseGraph::add_closure`].
+    Manual,
+}
+
+/// A loop closure in the graph, or retracted from it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Closure {
     /// The node whose scan was matched.
     pub node: usize,
-    /// The submap it was matched to.
-    pub submap: usize,
-    /// The submap's anchor node: the constraint is `anchor_from_node`.
+    /// The anchor node (of the submap, for a searched closure): the
+    /// constraint is `anchor_from_node`.
     pub anchor: usize,
     /// The measurement and its covariance.
     pub constraint: RelativeConstraint,
-    /// Correlative score per matched point.
-    pub mean_log_likelihood: f64,
-    /// The kernel's weight at the final solution (1 before
-    /// [`LaserPoseGraph::finish`]).
+    /// Where it came from.
+    pub origin: ClosureOrigin,
+    /// The kernel's weight at the latest solve that evaluated it (1 until
+    /// then): iSAM2's estimate after an update with closures, the final
+    /// batch solution after [`LaserPoseGraph::finish`]; for a retracted
+    /// closure, the weight it was retracted at.
     pub weight: f64,
+    /// Whether a solve has given it a weight of at least
+    /// [`LaserPoseGraphConfig::min_weight`]; only then does iSAM2's
+    /// estimate judge it for retraction.
+    pub absorbed: bool,
+    /// Whether it was retracted (its weight fell below
+    /// [`LaserPoseGraphConfig::retract_weight`]): no longer a factor.
+    pub retracted: bool,
 }
 
 /// Counts of a run so far.
@@ -179,9 +229,13 @@ pub struct LaserGraphCounts {
     pub closures_accepted: usize,
     /// Searches whose score stayed below the minimum.
     pub closures_rejected: usize,
-    /// Accepted closures the final solution gives a weight below
-    /// [`LaserPoseGraphConfig::min_weight`] (0 before `finish`).
+    /// Closures kept to the end whose weight at the final solution is
+    /// below [`LaserPoseGraphConfig::min_weight`] (0 before `finish`).
     pub closures_downweighted: usize,
+    /// Closures retracted (weight below
+    /// [`LaserPoseGraphConfig::retract_weight`] at a solve), searched or
+    /// added by hand.
+    pub closures_retracted: usize,
 }
 
 /// Timing of the back end.
@@ -209,7 +263,11 @@ struct Edge {
     a: usize,
     b: usize,
     constraint: RelativeConstraint,
-    robust: bool,
+    /// The index of the edge's closure in `LaserPoseGraph::closures`, for
+    /// a loop closure (a robust factor); `None` for a local constraint.
+    closure: Option<usize>,
+    /// The index of its factor in iSAM2, with [`Backend::Isam2`].
+    factor: Option<usize>,
 }
 
 /// Laser pose-graph SLAM over a stream whose steps carry scans (see the
@@ -339,8 +397,9 @@ impl LaserPoseGraph {
 
     /// Adds a loop closure by hand (a test of robustness: a false one):
     /// `anchor_from_node` measured as `constraint`, under the kernel, as
-    /// the search would add it. Errors: an unknown node, a covariance that
-    /// is not positive definite, a back-end failure.
+    /// the search would add it, and retracted like one. Errors: an unknown
+    /// node, a covariance that is not positive definite, a back-end
+    /// failure.
     pub fn add_closure(
         &mut self,
         anchor: usize,
@@ -350,30 +409,65 @@ impl LaserPoseGraph {
         if anchor >= self.nodes.len() || node >= self.nodes.len() || anchor == node {
             return Err(format!("no closure between nodes {anchor} and {node}"));
         }
-        let edge = Edge {
-            a: anchor,
-            b: node,
-            constraint,
-            robust: true,
-        };
-        self.add_edges(&[edge])?;
-        self.closures.push(Closure {
+        self.add_closures(vec![Closure {
             node,
-            submap: usize::MAX,
             anchor,
             constraint,
-            mean_log_likelihood: f64::NAN,
+            origin: ClosureOrigin::Manual,
             weight: 1.0,
-        });
+            absorbed: false,
+            retracted: false,
+        }])?;
         Ok(())
     }
 
     /// Solves the whole graph by Levenberg-Marquardt from the current
     /// estimate (iSAM2's, or the chained local constraints), keeps the
     /// solution as the node poses and records each closure's kernel
-    /// weight. Errors: a solver failure.
+    /// weight. Closures below [`LaserPoseGraphConfig::retract_weight`] are
+    /// retracted before the solve (at iSAM2's estimate) and after it (at
+    /// the solution, which is then solved again without them).
+    /// Errors: a solver failure.
     pub fn finish(&mut self) -> Result<SolveReport, String> {
         let start = Instant::now();
+        self.retract_online()?;
+        let mut report = self.batch_solve()?;
+        let kernel = self.config.kernel;
+        let mut retract = Vec::new();
+        for edge in &self.edges {
+            if let Some(c) = edge.closure {
+                let w = closure_weight(
+                    kernel,
+                    &edge.constraint,
+                    &self.poses[edge.a],
+                    &self.poses[edge.b],
+                );
+                let closure = &mut self.closures[c];
+                closure.weight = w;
+                closure.absorbed |= w >= self.config.min_weight;
+                if w < self.config.retract_weight {
+                    retract.push(c);
+                }
+            }
+        }
+        if !retract.is_empty() {
+            self.retract(&retract)?;
+            // Solved again from the solution just found, not iSAM2's.
+            self.solved = true;
+            report = self.batch_solve()?;
+        }
+        self.counts.closures_downweighted = self
+            .closures
+            .iter()
+            .filter(|c| !c.retracted && c.weight < self.config.min_weight)
+            .count();
+        self.times.batch_s = start.elapsed().as_secs_f64();
+        report.ok_or_else(|| "no node: the stream has no scan".to_string())
+    }
+
+    /// Levenberg-Marquardt on the graph's edges from the current estimate;
+    /// keeps the solution as the node poses (`None`: no node to solve).
+    fn batch_solve(&mut self) -> Result<Option<SolveReport>, String> {
         let mut values = Values::new();
         for (i, pose) in self.node_poses().into_iter().enumerate() {
             values
@@ -401,47 +495,109 @@ impl LaserPoseGraph {
             })
             .collect();
         self.solved = true;
-        let kernel = self.config.kernel;
-        let mut downweighted = 0;
-        for c in &mut self.closures {
-            let a = self.poses[c.anchor];
-            let b = self.poses[c.node];
-            let r = c
-                .constraint
-                .measured
-                .inverse()
-                .compose(&a.between(&b))
-                .log();
-            let information = c
-                .constraint
-                .covariance
-                .try_inverse()
-                .unwrap_or_else(Matrix3::zeros);
-            c.weight = kernel.weight((r.transpose() * information * r)[(0, 0)]);
-            if c.weight < self.config.min_weight {
-                downweighted += 1;
-            }
-        }
-        self.counts.closures_downweighted = downweighted;
-        self.times.batch_s = start.elapsed().as_secs_f64();
-        report.ok_or_else(|| "no node: the stream has no scan".to_string())
+        Ok(report)
     }
 
-    /// Adds `edges` (over existing nodes) to the graph and to iSAM2.
-    fn add_edges(&mut self, edges: &[Edge]) -> Result<(), String> {
+    /// Evaluates every closure still in the graph at iSAM2's estimate
+    /// (nothing with [`Backend::Batch`]) and retracts the absorbed ones
+    /// whose weight is below [`LaserPoseGraphConfig::retract_weight`].
+    fn retract_online(&mut self) -> Result<(), String> {
+        let Some(isam) = &self.isam else {
+            return Ok(());
+        };
+        let kernel = self.config.kernel;
+        let mut retract = Vec::new();
+        for edge in &self.edges {
+            let Some(c) = edge.closure else {
+                continue;
+            };
+            let pose = |n: usize| {
+                isam.estimate_of::<Se2, 3>(X(n as u64))
+                    .ok_or_else(|| format!("node {n} is missing from iSAM2"))
+            };
+            let w = closure_weight(kernel, &edge.constraint, &pose(edge.a)?, &pose(edge.b)?);
+            let closure = &mut self.closures[c];
+            closure.weight = w;
+            closure.absorbed |= w >= self.config.min_weight;
+            if closure.absorbed && w < self.config.retract_weight {
+                retract.push(c);
+            }
+        }
+        self.retract(&retract)
+    }
+
+    /// Retracts `closures` (indices into `closures`): their factors leave
+    /// iSAM2 in one update and the graph's edges.
+    fn retract(&mut self, closures: &[usize]) -> Result<(), String> {
+        if closures.is_empty() {
+            return Ok(());
+        }
+        let retracted = |e: &Edge| e.closure.is_some_and(|c| closures.contains(&c));
+        let factors: Vec<usize> = self
+            .edges
+            .iter()
+            .filter(|e| retracted(e))
+            .filter_map(|e| e.factor)
+            .collect();
+        if let Some(isam) = &mut self.isam
+            && !factors.is_empty()
+        {
+            let start = Instant::now();
+            isam.update(Vec::new(), &Values::new(), &factors)
+                .map_err(|e| e.to_string())?;
+            self.times.isam2_s += start.elapsed().as_secs_f64();
+        }
+        self.edges.retain(|e| !retracted(e));
+        for &c in closures {
+            self.closures[c].retracted = true;
+        }
+        self.counts.closures_retracted += closures.len();
+        self.solved = false;
+        Ok(())
+    }
+
+    /// Adds `found` to the closures and their factors to the graph and to
+    /// iSAM2, then retracts the absorbed closures iSAM2's new estimate
+    /// gives no weight to; returns the back end's seconds.
+    fn add_closures(&mut self, found: Vec<Closure>) -> Result<f64, String> {
+        let first = self.closures.len();
+        let edges: Vec<Edge> = found
+            .iter()
+            .enumerate()
+            .map(|(k, c)| Edge {
+                a: c.anchor,
+                b: c.node,
+                constraint: c.constraint,
+                closure: Some(first + k),
+                factor: None,
+            })
+            .collect();
         let factors = edges
             .iter()
             .map(|e| factor(e, self.config.kernel))
             .collect::<Result<Vec<_>, _>>()?;
-        if let Some(isam) = &mut self.isam {
-            let start = Instant::now();
-            isam.update(factors, &Values::new(), &[])
-                .map_err(|e| e.to_string())?;
-            self.times.isam2_s += start.elapsed().as_secs_f64();
-        }
-        self.edges.extend_from_slice(edges);
+        let before = self.times.isam2_s;
+        let indices = match &mut self.isam {
+            Some(isam) => {
+                let start = Instant::now();
+                let result = isam
+                    .update(factors, &Values::new(), &[])
+                    .map_err(|e| e.to_string())?;
+                self.times.isam2_s += start.elapsed().as_secs_f64();
+                result.new_factor_indices.into_iter().map(Some).collect()
+            }
+            None => vec![None; edges.len()],
+        };
+        self.edges.extend(
+            edges
+                .into_iter()
+                .zip(indices)
+                .map(|(e, factor)| Edge { factor, ..e }),
+        );
+        self.closures.extend(found);
         self.solved = false;
-        Ok(())
+        self.retract_online()?;
+        Ok(self.times.isam2_s - before)
     }
 
     /// Adds node `index` at local pose `local_pose` with its constraint
@@ -461,40 +617,39 @@ impl LaserPoseGraph {
             None => local_pose,
         };
         self.poses.push(chained);
+        self.solved = false;
         let mut seconds = 0.0;
+        let Some(constraint) = from_previous else {
+            if let Some(isam) = &mut self.isam {
+                let start = Instant::now();
+                isam.add_fixed(X(index as u64), guess)
+                    .map_err(|e| e.to_string())?;
+                seconds = start.elapsed().as_secs_f64();
+                self.times.isam2_s += seconds;
+            }
+            return Ok(seconds);
+        };
+        let mut edge = Edge {
+            a: index - 1,
+            b: index,
+            constraint,
+            closure: None,
+            factor: None,
+        };
         if let Some(isam) = &mut self.isam {
             let start = Instant::now();
-            match from_previous {
-                None => isam
-                    .add_fixed(X(index as u64), guess)
-                    .map_err(|e| e.to_string())?,
-                Some(constraint) => {
-                    let edge = Edge {
-                        a: index - 1,
-                        b: index,
-                        constraint,
-                        robust: false,
-                    };
-                    let mut values = Values::new();
-                    values
-                        .insert(X(index as u64), guess)
-                        .map_err(|e| e.to_string())?;
-                    isam.update(vec![factor(&edge, self.config.kernel)?], &values, &[])
-                        .map_err(|e| e.to_string())?;
-                    self.edges.push(edge);
-                }
-            }
+            let mut values = Values::new();
+            values
+                .insert(X(index as u64), guess)
+                .map_err(|e| e.to_string())?;
+            let result = isam
+                .update(vec![factor(&edge, self.config.kernel)?], &values, &[])
+                .map_err(|e| e.to_string())?;
+            edge.factor = result.new_factor_indices.first().copied();
             seconds = start.elapsed().as_secs_f64();
             self.times.isam2_s += seconds;
-        } else if let Some(constraint) = from_previous {
-            self.edges.push(Edge {
-                a: index - 1,
-                b: index,
-                constraint,
-                robust: false,
-            });
         }
-        self.solved = false;
+        self.edges.push(edge);
         Ok(seconds)
     }
 
@@ -559,11 +714,15 @@ impl LaserPoseGraph {
             {
                 Some(m) if m.accepted => found.push(Closure {
                     node: n,
-                    submap: k,
                     anchor: submap.anchor,
                     constraint: m.constraint,
-                    mean_log_likelihood: m.mean_log_likelihood,
+                    origin: ClosureOrigin::Search {
+                        submap: k,
+                        mean_log_likelihood: m.mean_log_likelihood,
+                    },
                     weight: 1.0,
+                    absorbed: false,
+                    retracted: false,
                 }),
                 _ => self.counts.closures_rejected += 1,
             }
@@ -572,20 +731,8 @@ impl LaserPoseGraph {
         if found.is_empty() {
             return Ok(seconds);
         }
-        let edges: Vec<Edge> = found
-            .iter()
-            .map(|c| Edge {
-                a: c.anchor,
-                b: c.node,
-                constraint: c.constraint,
-                robust: true,
-            })
-            .collect();
-        let before = self.times.isam2_s;
-        self.add_edges(&edges)?;
-        seconds += self.times.isam2_s - before;
         self.counts.closures_accepted += found.len();
-        self.closures.extend(found);
+        seconds += self.add_closures(found)?;
         Ok(seconds)
     }
 
@@ -632,8 +779,29 @@ impl LaserPoseGraph {
     }
 }
 
+/// The kernel's weight of a closure measured as `constraint` between
+/// poses `anchor` and `node`: `kernel.weight(r^T Sigma^-1 r)` with the
+/// between residual `r = Log(z^-1 anchor^-1 node)`; 0 for a covariance
+/// that cannot be inverted (a closure that says nothing).
+fn closure_weight(
+    kernel: RobustKernel,
+    constraint: &RelativeConstraint,
+    anchor: &Se2,
+    node: &Se2,
+) -> f64 {
+    let r = constraint
+        .measured
+        .inverse()
+        .compose(&anchor.between(node))
+        .log();
+    match constraint.covariance.try_inverse() {
+        Some(information) => kernel.weight((r.transpose() * information * r)[(0, 0)]),
+        None => 0.0,
+    }
+}
+
 /// The factor of `edge`: a between factor with the constraint's
-/// covariance, under `kernel` if the edge is robust.
+/// covariance, under `kernel` if the edge is a loop closure.
 fn factor(edge: &Edge, kernel: RobustKernel) -> Result<Box<dyn GraphFactor>, String> {
     let noise = Gaussian::from_covariance(edge.constraint.covariance)
         .map_err(|e| format!("constraint {} -> {}: {e}", edge.a, edge.b))?;
@@ -643,7 +811,7 @@ fn factor(edge: &Edge, kernel: RobustKernel) -> Result<Box<dyn GraphFactor>, Str
         Between::new(edge.constraint.measured),
         noise,
     );
-    Ok(if edge.robust {
+    Ok(if edge.closure.is_some() {
         Box::new(f.with_kernel(kernel))
     } else {
         Box::new(f)
@@ -696,6 +864,61 @@ impl OnlineEstimator for LaserPoseGraph {
         Estimate {
             trajectory: self.interpolate(&self.node_poses()),
             ..Estimate::default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn constraint(sigma: f64) -> RelativeConstraint {
+        RelativeConstraint {
+            measured: Se2::new(1.0, 0.0, 0.0),
+            covariance: Matrix3::identity() * sigma * sigma,
+        }
+    }
+
+    #[test]
+    fn a_closure_weight_is_the_kernel_weight_of_its_squared_whitened_error() {
+        let anchor = Se2::new(2.0, -1.0, 0.3);
+        let kernel = RobustKernel::Dcs(1.0);
+        // Met exactly: weight 1.
+        let met = anchor.compose(&Se2::new(1.0, 0.0, 0.0));
+        assert_eq!(closure_weight(kernel, &constraint(0.1), &anchor, &met), 1.0);
+        // 0.5 m off along the anchor's x with sigma 0.1 m: e^2 = 25, DCS
+        // weight (2 / 26)^2.
+        let off = anchor.compose(&Se2::new(1.5, 0.0, 0.0));
+        let w = closure_weight(kernel, &constraint(0.1), &anchor, &off);
+        assert!((w - (2.0f64 / 26.0).powi(2)).abs() < 1e-12, "{w}");
+        // The default retraction threshold is a squared error of
+        // 2 / sqrt(1e-3) - 1 = 62.2 under DCS with phi = 1.
+        let e2 = 2.0 / 1e-3f64.sqrt() - 1.0;
+        let w = kernel.weight(e2);
+        assert!((w - LaserPoseGraphConfig::default().retract_weight).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_singular_covariance_gives_no_weight() {
+        let singular = RelativeConstraint {
+            measured: Se2::identity(),
+            covariance: Matrix3::zeros(),
+        };
+        let pose = Se2::identity();
+        assert_eq!(
+            closure_weight(RobustKernel::Dcs(1.0), &singular, &pose, &pose),
+            0.0
+        );
+    }
+
+    #[test]
+    fn retract_weight_out_of_range_is_refused() {
+        for retract_weight in [-0.1, 1.5, f64::NAN] {
+            let config = LaserPoseGraphConfig {
+                retract_weight,
+                ..LaserPoseGraphConfig::default()
+            };
+            assert!(LaserPoseGraph::new(config).is_err(), "{retract_weight}");
         }
     }
 }

@@ -36,8 +36,12 @@ struct Report<'a> {
     loop_closures_accepted: usize,
     /// Searches that scored below the minimum.
     loop_closures_rejected: usize,
-    /// Accepted closures the final solution gives almost no weight.
+    /// Closures kept to the end that the final solution gives almost no
+    /// weight.
     loop_closures_downweighted: usize,
+    /// Accepted closures retracted from the graph (a robust solve gave
+    /// them no weight).
+    loop_closures_retracted: usize,
     /// Wall-clock time of the steps and the final solve, s.
     time_s: f64,
     /// Time in iSAM2 (updates and marginals), s.
@@ -116,6 +120,7 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
         relations,
         local_relations,
         ate,
+        loop_closures_retracted,
         ..
     } = run;
     if let Some(base) = &args.map {
@@ -146,6 +151,7 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
         loop_closures_accepted: counts.closures_accepted,
         loop_closures_rejected: counts.closures_rejected,
         loop_closures_downweighted: counts.closures_downweighted,
+        loop_closures_retracted,
         time_s,
         isam2_s: backend_times.isam2_s,
         longest_isam2_step_s: backend_times.longest_isam2_step_s,
@@ -166,7 +172,7 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
         return print_json(&report);
     }
     outln!(
-        "laser pose graph ({}) on {name}: {} nodes from {} scans, {} submaps, {} loop closures accepted, {} rejected, {} down-weighted, {:.1} s ({:.0}x real time)",
+        "laser pose graph ({}) on {name}: {} nodes from {} scans, {} submaps, {} loop closures accepted, {} rejected, {} down-weighted, {} retracted, {:.1} s ({:.0}x real time)",
         report.backend,
         report.nodes,
         report.scans,
@@ -174,6 +180,7 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
         report.loop_closures_accepted,
         report.loop_closures_rejected,
         report.loop_closures_downweighted,
+        report.loop_closures_retracted,
         report.time_s,
         report.real_time_factor
     );
