@@ -11,6 +11,8 @@ pub use diptych_ekf as ekf;
 pub use diptych_eval as eval;
 pub use diptych_fastslam as fastslam;
 pub use diptych_geometry as geometry;
+pub use diptych_laser as laser;
+pub use diptych_laser_graph as laser_graph;
 pub use diptych_models as models;
 pub use diptych_smoother as smoother;
 
