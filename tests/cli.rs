@@ -677,6 +677,13 @@ fn laserslam_rejects_bad_settings_and_input_without_writing() {
     let out = diptych(&["laserslam", "sim:room", "--resolution=-1", "--quiet"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+    let out = diptych(&["laserslam", "sim:room", "--retract-weight=2", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("retract_weight"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// Two cells (noise scales 1 and 2) of four runs of EKF-SLAM and FastSLAM

@@ -228,6 +228,10 @@ pub struct LaserslamArgs {
     /// Search for loop closures at every this-many-th node.
     #[arg(long, default_value_t = 1)]
     pub closure_every: usize,
+    /// Retract a loop closure whose robust (DCS) weight at a solve falls
+    /// below this, in [0, 1] (0: never).
+    #[arg(long, default_value_t = 1e-3)]
+    pub retract_weight: f64,
     /// Write the map drawn from the optimised nodes here: `<path>.pgm`,
     /// `<path>.yaml` (ROS map_server) and `<path>.png`.
     #[arg(long)]

@@ -85,6 +85,7 @@ fn config(args: &LaserslamArgs) -> LaserPoseGraphConfig {
             ..defaults
         },
         closure_every: args.closure_every,
+        retract_weight: args.retract_weight,
         ..LaserPoseGraphConfig::default()
     }
 }
