@@ -1021,6 +1021,17 @@ fn add_into(to: &mut [f64], from: &[f64]) {
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_spare_buffer_goes_only_to_a_clique_of_at_least_two_thirds_its_size() {
+        let mut buffers = Buffers::default();
+        buffers.give(Vec::with_capacity(900));
+        let small = buffers.take(100);
+        assert!(small.capacity() < 900, "a small clique got the large buffer");
+        let large = buffers.take(600);
+        assert_eq!(large.capacity(), 900, "the buffer fits and is reused");
+        assert!(buffers.0.is_empty());
+    }
+
     /// A factor over `vars` (dimensions from `dims`) with Jacobian `a` and
     /// right-hand side `b`, in the form `factorization` reads.
     fn factor(
