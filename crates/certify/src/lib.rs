@@ -22,6 +22,7 @@ pub mod rtr;
 pub mod sdp;
 pub mod staircase;
 pub mod stiefel;
+pub mod tangent;
 pub mod verify;
 
 pub use error::CertifyError;

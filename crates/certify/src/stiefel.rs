@@ -6,6 +6,7 @@
 //! metric is the Frobenius inner product.
 
 use faer::{Mat, MatRef};
+use nalgebra::{DMatrix, SymmetricEigen};
 
 /// Number of `d`-row blocks of `x`.
 fn blocks(x: MatRef<'_, f64>, d: usize) -> usize {
@@ -84,4 +85,40 @@ pub fn orthonormalise_rows(y: &mut Mat<f64>, d: usize) {
             }
         }
     }
+}
+
+/// The horizontal part of a tangent vector `v` at `x`: `v - X Omega`, with
+/// the skew `Omega` (`r x r`) that makes it orthogonal to every vertical
+/// direction `X Omega'` (the directions along which `tr(X^T Q X)` is
+/// constant, `X -> X exp(t Omega')`). With `C = X^T X`, `Omega` solves
+/// `C Omega + Omega C = 2 skew(X^T v)`; components where `C`'s eigenvalues
+/// sum to (numerically) zero are not vertical and are kept.
+pub fn horizontal(x: MatRef<'_, f64>, v: MatRef<'_, f64>) -> Mat<f64> {
+    let r = x.ncols();
+    let c = DMatrix::from_fn(r, r, |a, b| {
+        (0..x.nrows()).map(|k| x[(k, a)] * x[(k, b)]).sum::<f64>()
+    });
+    let xv = DMatrix::from_fn(r, r, |a, b| {
+        (0..x.nrows()).map(|k| x[(k, a)] * v[(k, b)]).sum::<f64>()
+    });
+    let skew = &xv - xv.transpose();
+    let eig = SymmetricEigen::new(c);
+    let u = &eig.eigenvectors;
+    let floor = 1e-12 * eig.eigenvalues.iter().fold(0.0, |m: f64, e| m.max(e.abs()));
+    let mut w = u.transpose() * skew * u;
+    for a in 0..r {
+        for b in 0..r {
+            let sum = eig.eigenvalues[a] + eig.eigenvalues[b];
+            w[(a, b)] = if sum > floor { w[(a, b)] / sum } else { 0.0 };
+        }
+    }
+    let omega = u * w * u.transpose();
+    let mut out = v.to_owned();
+    for row in 0..x.nrows() {
+        for b in 0..r {
+            let s: f64 = (0..r).map(|a| x[(row, a)] * omega[(a, b)]).sum();
+            out[(row, b)] -= s;
+        }
+    }
+    out
 }

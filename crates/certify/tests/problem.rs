@@ -6,7 +6,8 @@ mod common;
 use common::random_graph;
 use diptych_certify::problem::Poses;
 use diptych_certify::rtr::riemannian_gradient;
-use diptych_certify::stiefel::{lambda_blocks, orthonormalise_rows, project, retract};
+use diptych_certify::stiefel::{horizontal, lambda_blocks, orthonormalise_rows, project, retract};
+use diptych_certify::tangent::TangentSystem;
 use diptych_certify::verify::{certificate_product, min_eigenpair, shifted_certificate_factors};
 use diptych_certify::{CertifyError, Problem, random_rotations};
 use diptych_core::{Factor, FactorKind, PoseGraph, Value, VarId};
@@ -298,5 +299,83 @@ fn cholesky_test_and_lanczos_agree_with_dense_eigenvalues() {
         let v = DMatrix::from_fn(dn, 1, |r, _| pair.vector[(r, 0)]);
         let residual = &s * &v - lambda_min * &v;
         assert!(residual.norm() < 1e-5 * max_abs(&s));
+    }
+}
+
+fn random_skew(r: usize, seed: u64) -> Mat<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let a: Mat<f64> = Mat::from_fn(r, r, |_, _| StandardNormal.sample(&mut rng));
+    Mat::from_fn(r, r, |p, q| a[(p, q)] - a[(q, p)])
+}
+
+fn mat_max_abs(a: &Mat<f64>) -> f64 {
+    max_abs(&to_dense(a))
+}
+
+#[test]
+fn tangent_preconditioner_inverts_q_on_the_tangent_space() {
+    for (d, r, seed) in [(2, 2, 31), (2, 3, 32), (3, 3, 33), (3, 4, 34), (3, 5, 35)] {
+        let graph = random_graph(d, 7, 5, 0.2, 0.1, seed);
+        let problem = Problem::from_graph(&graph).unwrap();
+        let mu = 1e-3;
+        let q =
+            dense_q(&problem) + DMatrix::identity(d * problem.poses(), d * problem.poses()) * mu;
+        let x = random_point(&problem, r, seed);
+        let v = random_tangent(&problem, &x, seed + 1);
+        let system = TangentSystem::new(&problem, r).unwrap();
+        let factor = system.factor(&problem, x.as_ref(), mu).unwrap();
+        let z = factor.apply(v.as_ref());
+        // Tangent at x.
+        let off = &project(x.as_ref(), z.as_ref(), d) - &z;
+        assert!(
+            mat_max_abs(&off) < 1e-10 * mat_max_abs(&z),
+            "d = {d}, r = {r}"
+        );
+        // P_X((Q + mu I) Z) = V, with Q from the term-by-term cost.
+        let qz = &q * to_dense(&z);
+        let qz = Mat::from_fn(qz.nrows(), qz.ncols(), |a, b| qz[(a, b)]);
+        let back = project(x.as_ref(), qz.as_ref(), d);
+        let err = &back - &v;
+        assert!(
+            mat_max_abs(&err) < 1e-7 * mat_max_abs(&v),
+            "d = {d}, r = {r}"
+        );
+    }
+}
+
+#[test]
+fn horizontal_part_is_orthogonal_to_the_symmetry_directions() {
+    for (d, r, seed) in [(2, 2, 41), (2, 4, 42), (3, 3, 43), (3, 5, 44)] {
+        let graph = random_graph(d, 6, 4, 0.2, 0.1, seed);
+        let problem = Problem::from_graph(&graph).unwrap();
+        let x = random_point(&problem, r, seed);
+        // f is constant along X exp(t Omega): those directions are vertical.
+        let omega = random_skew(r, seed + 1);
+        let vertical = &x * &omega;
+        let h = 1e-5;
+        let plus = retract(x.as_ref(), (&vertical * faer::Scale(h)).as_ref(), d);
+        let minus = retract(x.as_ref(), (&vertical * faer::Scale(-h)).as_ref(), d);
+        let slope =
+            (problem.objective(plus.as_ref()) - problem.objective(minus.as_ref())) / (2.0 * h);
+        assert!(
+            slope.abs() < 1e-6 * problem.objective(x.as_ref()),
+            "{slope}"
+        );
+        assert!(mat_max_abs(&horizontal(x.as_ref(), vertical.as_ref())) < 1e-10);
+        let v = random_tangent(&problem, &x, seed + 2);
+        let hv = horizontal(x.as_ref(), v.as_ref());
+        for s in 0..3 {
+            let w = &x * &random_skew(r, seed + 10 + s);
+            let dot: f64 = to_dense(&hv)
+                .iter()
+                .zip(to_dense(&w).iter())
+                .map(|(a, b)| a * b)
+                .sum();
+            assert!(dot.abs() < 1e-10 * mat_max_abs(&v) * mat_max_abs(&w) * x.nrows() as f64);
+        }
+        // A projection: idempotent, and what it removes is vertical.
+        assert!(mat_max_abs(&(&horizontal(x.as_ref(), hv.as_ref()) - &hv)) < 1e-10);
+        let removed = &v - &hv;
+        assert!(mat_max_abs(&horizontal(x.as_ref(), removed.as_ref())) < 1e-10);
     }
 }
