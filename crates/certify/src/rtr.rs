@@ -3,18 +3,19 @@
 //!
 //! Gradient `grad f = 2 (Q X - Lambda X)` with `Lambda = SymBlockDiag(Q X X^T)`
 //! (the projection of `2 Q X`), Hessian `Hess f[V] = P_X(2 (Q V - Lambda V))`.
-//! The preconditioner is `V -> P_X((Q + mu I)^-1 V)`, applied through one
-//! sparse Cholesky of `[[L_r, B_r], [B_r^T, A + mu I]]` (its Schur complement
-//! is `Q + mu I`), with `mu = lambda_max bound / 1e6` so it stays well
-//! conditioned; the trust region is measured in the preconditioner's norm.
+//! The inner solver is preconditioned by one of two inverses of `Q + mu I`
+//! (see [`Preconditioner`]); the trust region is measured in the
+//! preconditioner's norm.
 
 use crate::error::CertifyError;
 use crate::problem::{Problem, inner};
-use crate::stiefel::{apply_blocks, lambda_blocks, project, retract};
+use crate::stiefel::{apply_blocks, horizontal, lambda_blocks, project, retract};
+use crate::tangent::{TangentFactor, TangentSystem};
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::Llt;
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Mat, MatRef, Scale, Side};
+use std::cell::OnceCell;
 
 /// Options of the trust-region method.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -58,36 +59,89 @@ pub struct RtrResult {
     pub q_products: usize,
 }
 
-/// `(Q + mu I)^-1` applied through the sparse augmented matrix.
+/// The trust region's two preconditioners.
+///
+/// - Ambient: `V -> P_X((Q + mu I)^-1 V)`, one sparse Cholesky of
+///   `[[L_r, B_r], [B_r^T, A + mu I]]` (its Schur complement is `Q + mu I`)
+///   for the whole staircase, computed the first time it is used. Its first step from `X` is along `P_X(Q^-1 Lambda X)`,
+///   an inverse-iteration step towards the bottom eigenspace of `Q`: it
+///   moves far from poor starts and keeps clear of the spurious minima that
+///   Newton-like steps from such starts fall into, but it is not the
+///   inverse of the Hessian on the tangent space, so its inner solves are
+///   long on ill-conditioned graphs.
+/// - Tangent: the exact inverse of the tangent restriction of `Q + mu I`
+///   ([`crate::tangent`]), factored again at every outer iteration: a
+///   Gauss-Newton-like model that converges in a few outer iterations of
+///   one or two inner steps once the iterate is in the optimum's basin. Its
+///   steps are made horizontal ([`crate::stiefel::horizontal`]): the
+///   symmetry directions `X Omega` are (near) null for it.
+///
+/// [`minimise`] starts with the tangent preconditioner, falls back to the
+/// ambient one after a poor tangent step (`rho < 0.5`: the model is not
+/// trusted yet, typically far from the optimum), and returns to the tangent one after an ambient step that was accepted
+/// inside the trust region with `rho > 0.75` (the local regime). In both,
+/// `mu = 1e-10 |A|` with `|A|` the largest absolute row sum of `A`.
 pub struct Preconditioner {
-    llt: Llt<usize, f64>,
+    ambient: OnceCell<Option<Llt<usize, f64>>>,
     m: usize,
+    system: Option<TangentSystem>,
+    mu: f64,
 }
 
 impl Preconditioner {
-    /// Factors the preconditioner of `problem`.
+    /// The preconditioner of `problem`; the ambient factor is computed when
+    /// first needed, the tangent systems per rank.
     pub fn new(problem: &Problem) -> Result<Self, CertifyError> {
-        let d = problem.dim();
-        let m = problem.poses() - 1;
-        let dn = d * problem.poses();
         let mu = (problem.a_row_sum_bound() * 1e-10).max(f64::MIN_POSITIVE);
-        let mut t: Vec<Triplet<usize, usize, f64>> = problem.k_lower().to_vec();
-        t.extend((0..dn).map(|k| Triplet::new(m + k, m + k, mu)));
-        let k = SparseColMat::<usize, f64>::try_new_from_triplets(m + dn, m + dn, &t)
-            .map_err(|e| CertifyError::Numerical(format!("{e:?}")))?;
-        let llt = k
-            .sp_cholesky(Side::Lower)
-            .map_err(|e| CertifyError::Numerical(format!("preconditioner: {e:?}")))?;
-        Ok(Self { llt, m })
+        Ok(Self {
+            ambient: OnceCell::new(),
+            m: problem.poses() - 1,
+            system: None,
+            mu,
+        })
     }
 
-    /// `(Q + mu I)^-1 V`.
-    pub fn solve(&self, v: MatRef<'_, f64>) -> Mat<f64> {
+    fn ambient(&self, problem: &Problem) -> Option<&Llt<usize, f64>> {
+        self.ambient
+            .get_or_init(|| {
+                let m = self.m;
+                let dn = problem.dim() * problem.poses();
+                let mut t: Vec<Triplet<usize, usize, f64>> = problem.k_lower().to_vec();
+                t.extend((0..dn).map(|k| Triplet::new(m + k, m + k, self.mu)));
+                SparseColMat::<usize, f64>::try_new_from_triplets(m + dn, m + dn, &t)
+                    .ok()?
+                    .sp_cholesky(Side::Lower)
+                    .ok()
+            })
+            .as_ref()
+    }
+
+    /// `(Q + mu I)^-1 V`, or `V` itself if `Q + mu I` cannot be factored.
+    pub fn solve(&self, problem: &Problem, v: MatRef<'_, f64>) -> Mat<f64> {
+        let Some(llt) = self.ambient(problem) else {
+            return v.to_owned();
+        };
         let m = self.m;
         let mut rhs = Mat::<f64>::zeros(m + v.nrows(), v.ncols());
         rhs.as_mut().subrows_mut(m, v.nrows()).copy_from(v);
-        self.llt.solve_in_place(rhs.as_mut());
+        llt.solve_in_place(rhs.as_mut());
         rhs.as_ref().subrows(m, v.nrows()).to_owned()
+    }
+
+    /// Builds the tangent system of rank `r` unless it is the current one.
+    fn prepare(&mut self, problem: &Problem, r: usize) {
+        if self.system.as_ref().is_none_or(|s| s.rank() != r) {
+            self.system = TangentSystem::new(problem, r).ok();
+        }
+    }
+
+    /// The tangent factor at `x` (after [`Self::prepare`] for its rank), or
+    /// `None` when it cannot be built.
+    fn tangent(&self, problem: &Problem, x: MatRef<'_, f64>) -> Option<TangentFactor<'_>> {
+        self.system
+            .as_ref()
+            .filter(|s| s.rank() == x.ncols())?
+            .factor(problem, x, self.mu)
     }
 }
 
@@ -125,16 +179,15 @@ fn hessian(problem: &Problem, p: &Point, v: MatRef<'_, f64>) -> Mat<f64> {
 /// Minimises `f` from `x0` (a point of `St(d, r)^n`).
 pub fn minimise(
     problem: &Problem,
-    preconditioner: &Preconditioner,
+    preconditioner: &mut Preconditioner,
     x0: Mat<f64>,
     options: &RtrOptions,
 ) -> RtrResult {
     let d = problem.dim();
-    let precondition = |x: MatRef<'_, f64>, v: MatRef<'_, f64>| {
-        let z = preconditioner.solve(v);
-        project(x, z.as_ref(), d)
-    };
     let mut q_products = 1;
+    let mut use_tangent = true;
+    preconditioner.prepare(problem, x0.ncols());
+    let preconditioner = &*preconditioner;
     let mut p = evaluate(problem, x0);
     let mut radius = p.value.abs().sqrt().max(1.0);
     let max_radius = radius * 1e6;
@@ -147,6 +200,15 @@ pub fn minimise(
     };
     while iterations < options.max_iterations && gradient_norm > tolerance(p.value) {
         iterations += 1;
+        let factor = if use_tangent {
+            preconditioner.tangent(problem, p.x.as_ref())
+        } else {
+            None
+        };
+        let precondition = |x: MatRef<'_, f64>, v: MatRef<'_, f64>| match &factor {
+            Some(f) => horizontal(x, f.apply(v).as_ref()),
+            None => project(x, preconditioner.solve(problem, v).as_ref(), d),
+        };
         // Truncated preconditioned CG (Steihaug-Toint) on the model.
         let r0 = p.gradient.as_ref();
         let mut eta = Mat::<f64>::zeros(r0.nrows(), r0.ncols());
@@ -200,6 +262,11 @@ pub fn minimise(
         } else {
             -1.0
         };
+        if factor.is_some() && rho < 0.5 {
+            use_tangent = false;
+        } else if factor.is_none() && rho > 0.75 && !on_boundary {
+            use_tangent = true;
+        }
         if rho < 0.25 {
             radius /= 4.0;
         } else if rho > 0.75 && on_boundary {

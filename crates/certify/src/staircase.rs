@@ -175,7 +175,7 @@ pub fn solve(
     let n = problem.poses();
     let dn = (d * n) as f64;
     let start = Instant::now();
-    let preconditioner = Preconditioner::new(problem)?;
+    let mut preconditioner = Preconditioner::new(problem)?;
     let mut optimisation_s = start.elapsed().as_secs_f64();
     let mut verification_s = 0.0;
     let scale_floor = 1e-13 * problem.a_row_sum_bound();
@@ -191,7 +191,7 @@ pub fn solve(
         // The estimate describes the pass that ends the staircase only.
         lambda_min_estimate = None;
         let t = Instant::now();
-        let result = minimise(problem, &preconditioner, x, &rtr);
+        let result = minimise(problem, &mut preconditioner, x, &rtr);
         iterations += result.iterations;
         x = result.x;
         let value = result.value;

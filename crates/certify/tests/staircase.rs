@@ -54,10 +54,10 @@ fn escapes_a_twisted_local_minimum() {
     let problem = Problem::from_graph(&graph).unwrap();
     let start = problem.rotations_of(&graph.values).unwrap();
     // The local method at rank d stays in the twisted state.
-    let preconditioner = Preconditioner::new(&problem).unwrap();
+    let mut preconditioner = Preconditioner::new(&problem).unwrap();
     let local = minimise(
         &problem,
-        &preconditioner,
+        &mut preconditioner,
         problem.stack(&start),
         &RtrOptions::default(),
     );
