@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # SE-Sync's table beside diptych's certified solutions and GTSAM's LM.
 # usage: papers/se-sync/run.sh DATA_DIR > log.jsonl
+# ($DIPTYCH names the binary, default target/release/diptych.)
 # For every graph (in DATA_DIR) it runs, one after the other so the load is
 # the same for both: `diptych certify` from the file's values, odometry
 # chaining and random rotations (seed 1), then GTSAM's batch LM
@@ -10,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 data="${1:?usage: run.sh DATA_DIR}"
 python="${PYTHON:-python3}"
-bin=target/release/diptych
+bin="${DIPTYCH:-target/release/diptych}"
 for graph in parking-garage.g2o sphere2500.sesync.g2o smallGrid3D.g2o tinyGrid3D.g2o \
     input_INTEL_g2o.g2o input_M3500_g2o.g2o; do
     for init in file odometry random; do
