@@ -221,7 +221,11 @@ pub fn minimise(
         let mut e_pe = 0.0;
         let mut e_pd = 0.0;
         let mut on_boundary = false;
-        let target = gradient_norm * gradient_norm.min(0.1);
+        // Forcing term |r| <= |g| min(|g|, 0.1) (superlinear), but never a
+        // reduction below 1e-3: with Q's condition number near 1 / mu the
+        // residual of an ill-conditioned graph (garage) cannot be driven
+        // much further in floating point, and CG then runs to its limit.
+        let target = gradient_norm * gradient_norm.clamp(1e-3, 0.1);
         for _ in 0..options.max_inner_iterations {
             let h_delta = hessian(problem, &p, delta.as_ref());
             q_products += 1;

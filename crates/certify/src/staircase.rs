@@ -16,6 +16,13 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 use std::time::Instant;
 
+/// The relative gradient tolerance every rank is first solved to (see
+/// [`StaircaseOptions::rtr`]): tight enough that the rounded cost agrees to
+/// 9 digits whatever the start, which the trust region's fast local
+/// convergence makes cheap (garage, sphere2500, intel, m3500 need no more
+/// outer iterations than at `1e-5`).
+const FIRST_RELATIVE_GRADIENT_TOLERANCE: f64 = 1e-6;
+
 /// Options of the staircase and of its certificate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StaircaseOptions {
@@ -30,7 +37,7 @@ pub struct StaircaseOptions {
     /// `certified` needs a relative suboptimality bound at most this.
     pub suboptimality_tolerance: f64,
     /// Options of each rank's trust-region run. Each rank is first solved
-    /// to the relative gradient tolerance `1e-5 |f|`; when the certificate
+    /// to the relative gradient tolerance `1e-6 |f|`; when the certificate
     /// then fails but the minimum eigenvalue is above `-1e3 eta` (no clear
     /// saddle), the tolerance is divided by 100 and the rank solved again
     /// (at most down to `rtr.gradient_tolerance`).
@@ -184,7 +191,7 @@ pub fn solve(
     let mut iterations = 0;
     let mut lambda_min_estimate;
     let mut rtr = RtrOptions {
-        relative_gradient_tolerance: 1e-5,
+        relative_gradient_tolerance: FIRST_RELATIVE_GRADIENT_TOLERANCE,
         ..options.rtr
     };
     let (value, shift, certified_relaxation) = loop {
@@ -229,7 +236,7 @@ pub fn solve(
         let t = Instant::now();
         x = escape(problem, x.as_ref(), pair.vector.as_ref(), value);
         rank += 1;
-        rtr.relative_gradient_tolerance = 1e-5;
+        rtr.relative_gradient_tolerance = FIRST_RELATIVE_GRADIENT_TOLERANCE;
         optimisation_s += t.elapsed().as_secs_f64();
     };
     let t = Instant::now();
