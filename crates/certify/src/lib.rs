@@ -5,6 +5,8 @@
 //!   pose graph, translations eliminated in closed form, the objective.
 //! - [`stiefel`]: the relaxation's manifold `St(d, r)^n`.
 //! - [`rtr`]: the Riemannian trust-region method at one rank.
+//! - [`tangent`]: `Q` restricted to the tangent space as one sparse matrix,
+//!   the trust region's preconditioner.
 //! - [`verify`]: the certificate `S = Q - SymBlockDiag(Q Y^T Y)`, tested by a
 //!   sparse Cholesky of `S + eta I`, with a Lanczos minimum eigenpair when it
 //!   fails.
