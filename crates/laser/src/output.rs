@@ -100,6 +100,36 @@ impl MapImage {
         out
     }
 
+    /// The binary PGM (P5, maxval 255) of [`MapImage::pixels`].
+    pub fn pgm(&self) -> Vec<u8> {
+        let mut bytes = format!("P5\n{} {}\n255\n", self.width, self.height).into_bytes();
+        bytes.extend(self.pixels());
+        bytes
+    }
+
+    /// The ROS `map_server` YAML of this image stored as `image_name`
+    /// (relative to the YAML's directory).
+    pub fn map_server_yaml(&self, image_name: &str) -> String {
+        format!(
+            "image: {image_name}\nresolution: {}\norigin: [{}, {}, {}]\nnegate: 0\noccupied_thresh: {OCCUPIED_THRESH}\nfree_thresh: {FREE_THRESH}\n",
+            self.resolution, self.origin[0], self.origin[1], self.origin[2]
+        )
+    }
+
+    /// The greyscale 8-bit PNG of [`MapImage::pixels`].
+    pub fn png(&self) -> Result<Vec<u8>, png::EncodingError> {
+        let mut bytes = Vec::new();
+        {
+            let mut encoder = png::Encoder::new(&mut bytes, self.width as u32, self.height as u32);
+            encoder.set_color(png::ColorType::Grayscale);
+            encoder.set_depth(png::BitDepth::Eight);
+            let mut writer = encoder.write_header()?;
+            writer.write_image_data(&self.pixels())?;
+            writer.finish()?;
+        }
+        Ok(bytes)
+    }
+
     /// The state of the cell holding world point `(x, y)`, if inside.
     pub fn state_at(&self, x: f64, y: f64) -> Option<CellState> {
         let i = ((x - self.origin[0]) / self.resolution).floor();
@@ -145,18 +175,12 @@ pub fn write_map_server(
     let image = MapImage::from_grid(grid)?;
     let pgm = base.with_extension("pgm");
     let yaml = base.with_extension("yaml");
-    let mut bytes = format!("P5\n{} {}\n255\n", image.width, image.height).into_bytes();
-    bytes.extend(image.pixels());
     let image_name = pgm
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let text = format!(
-        "image: {image_name}\nresolution: {}\norigin: [{}, {}, {}]\nnegate: 0\noccupied_thresh: {OCCUPIED_THRESH}\nfree_thresh: {FREE_THRESH}\n",
-        image.resolution, image.origin[0], image.origin[1], image.origin[2]
-    );
-    write_whole(&pgm, &bytes)?;
-    write_whole(&yaml, text.as_bytes())?;
+    write_whole(&pgm, &image.pgm())?;
+    write_whole(&yaml, image.map_server_yaml(&image_name).as_bytes())?;
     Ok((pgm, yaml))
 }
 
@@ -165,22 +189,12 @@ pub fn write_map_server(
 ///
 /// Errors: an empty grid, an I/O or encoding failure with the path.
 pub fn write_png(grid: &OccupancyGrid, path: &Path) -> Result<(), LaserError> {
-    let image = MapImage::from_grid(grid)?;
-    let mut bytes = Vec::new();
-    let png_error = |source| LaserError::Png {
-        path: path.to_path_buf(),
-        source,
-    };
-    {
-        let mut encoder = png::Encoder::new(&mut bytes, image.width as u32, image.height as u32);
-        encoder.set_color(png::ColorType::Grayscale);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(png_error)?;
-        writer
-            .write_image_data(&image.pixels())
-            .map_err(png_error)?;
-        writer.finish().map_err(png_error)?;
-    }
+    let bytes = MapImage::from_grid(grid)?
+        .png()
+        .map_err(|source| LaserError::Png {
+            path: path.to_path_buf(),
+            source,
+        })?;
     write_whole(path, &bytes)
 }
 
