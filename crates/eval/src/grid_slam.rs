@@ -10,6 +10,7 @@ use crate::scoring::{pose_times, score_estimate};
 use diptych_core::{Estimate, OnlineEstimator, Stream};
 use diptych_datasets::relations::Relation;
 use diptych_fastslam::{GridFastSlam, GridFastSlamConfig};
+use diptych_geometry::Se2;
 use std::time::Instant;
 
 /// A finished run.
@@ -34,11 +35,11 @@ pub struct GridSlamRun {
 /// (`None` without them), scored as every other estimate is.
 pub(crate) fn laser_run_ate(
     stream: &Stream,
-    estimate: &Estimate,
+    trajectory: &[Se2],
 ) -> Result<Option<TrajectoryScore>, EvalError> {
     Ok(score_estimate(
         stream,
-        &estimate.trajectory,
+        trajectory,
         &[],
         None,
         &ScoreSettings::default(),
@@ -90,7 +91,7 @@ pub fn run_grid_fastslam(
     let relations = relations
         .map(|r| relations_score(&times, &estimate.trajectory, r))
         .transpose()?;
-    let ate = laser_run_ate(stream, &estimate)?;
+    let ate = laser_run_ate(stream, &estimate.trajectory)?;
     Ok(GridSlamRun {
         filter,
         estimate,

@@ -76,7 +76,7 @@ pub fn run_laser_pose_graph(
     };
     let relations_metric = score(&estimate.trajectory)?;
     let local_relations = score(&graph.local_trajectory())?;
-    let ate = laser_run_ate(stream, &estimate)?;
+    let ate = laser_run_ate(stream, &estimate.trajectory)?;
     let loop_closures_retracted = graph.counts().closures_retracted;
     Ok(LaserSlamRun {
         graph,

@@ -27,6 +27,11 @@
 //! report directory ([`report`]: `metrics.json`, `metrics.csv`, TUM
 //! trajectories, SVG and PNG figures, a self-contained `report.html`).
 //!
+//! On a laser log, [`compare_laser`] runs raw odometry, scan-matching
+//! odometry alone, grid FastSLAM and the laser pose graph on the same
+//! stream and scores each by the relations metric and the ATE;
+//! [`write_laser_report`] writes its report directory.
+//!
 //! [`sweep`]: a TOML plan of comparisons, run whole or in shards of
 //! (comparison, run) units anywhere and merged into the same files and
 //! report.
@@ -81,6 +86,7 @@ pub mod certification;
 mod error;
 pub mod estimators;
 pub mod grid_slam;
+pub mod laser_compare;
 pub mod laser_slam;
 pub mod loop_closure;
 pub mod map;
@@ -111,6 +117,9 @@ pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};
 pub use error::EvalError;
 pub use estimators::{EstimatorKind, Snapshot, TrackedEstimator};
 pub use grid_slam::{GridSlamRun, run_grid_fastslam, start_grid_fastslam};
+pub use laser_compare::{
+    LaserCompareConfig, LaserComparison, LaserEntry, LaserEstimator, compare_laser, dead_reckoning,
+};
 pub use laser_slam::{LaserSlamRun, run_laser_pose_graph};
 pub use loop_closure::{
     AroundClosure, ClosureBelief, LoopClosure, beliefs_around_closure, closure_belief,
@@ -122,7 +131,7 @@ pub use nees::{
     sample_covariance_is_degenerate,
 };
 pub use relations::{MeanStd, RelationsScore, relations_score};
-pub use report::{compare, write_report};
+pub use report::{compare, write_laser_report, write_report};
 pub use resources::{
     PeakMeter, TimeStats, parse_vm_hwm, peak_memory_bytes, reset_peak_memory,
     resident_memory_bytes, time_stats,

@@ -19,6 +19,7 @@
 
 #[cfg(feature = "figures")]
 mod html;
+mod laser;
 mod page;
 mod table;
 
@@ -36,6 +37,7 @@ use std::path::{Path, PathBuf};
 
 #[cfg(feature = "figures")]
 pub use html::report_html;
+pub use laser::write_laser_report;
 pub(crate) use page::{escape, page, table as html_table};
 pub(crate) use table::{COLUMNS as SUMMARY_COLUMNS, Column as SummaryColumn};
 
@@ -193,6 +195,28 @@ fn lift_point(p: &Vector2<f64>) -> Se3 {
     Se3::from_parts(So3::from_rpy(0.0, 0.0, 0.0), Vector3::new(p.x, p.y, 0.0))
 }
 
+/// The TUM text of planar poses `(k, pose)` at `time(k)`.
+pub(crate) fn planar_tum(
+    time: impl Fn(usize) -> f64,
+    poses: impl Iterator<Item = (usize, Se2)>,
+) -> String {
+    let poses: Vec<TimedPose> = poses
+        .map(|(k, p)| TimedPose {
+            time: time(k),
+            pose: lift(&p),
+        })
+        .collect();
+    write_trajectory(&poses)
+}
+
+/// The TUM text of the known true poses (`None` without any).
+pub(crate) fn truth_tum(time: impl Fn(usize) -> f64, poses: &[Option<Se2>]) -> Option<String> {
+    poses
+        .iter()
+        .any(Option::is_some)
+        .then(|| planar_tum(time, poses.iter().enumerate().filter_map(|(k, p)| p.map(|p| (k, p)))))
+}
+
 /// `(file name, TUM text)` of every trajectory of the report.
 pub fn tum_files(result: &ComparisonResult) -> Vec<(String, String)> {
     let time = |k: usize| result.pose_times.get(k).copied().unwrap_or(k as f64);
@@ -201,32 +225,15 @@ pub fn tum_files(result: &ComparisonResult) -> Vec<(String, String)> {
         .iter()
         .filter(|r| r.run == 0)
         .map(|r| {
-            let poses: Vec<TimedPose> = r
-                .trajectory
-                .iter()
-                .enumerate()
-                .map(|(k, p)| TimedPose {
-                    time: time(k),
-                    pose: lift(p),
-                })
-                .collect();
-            (format!("{}.tum", r.estimator), write_trajectory(&poses))
+            (
+                format!("{}.tum", r.estimator),
+                planar_tum(time, r.trajectory.iter().copied().enumerate()),
+            )
         })
         .collect();
     if let Some(truth) = &result.truth {
-        let poses: Vec<TimedPose> = truth
-            .poses
-            .iter()
-            .enumerate()
-            .filter_map(|(k, p)| {
-                p.map(|p| TimedPose {
-                    time: time(k),
-                    pose: lift(&p),
-                })
-            })
-            .collect();
-        if !poses.is_empty() {
-            files.push(("truth.tum".into(), write_trajectory(&poses)));
+        if let Some(text) = truth_tum(time, &truth.poses) {
+            files.push(("truth.tum".into(), text));
         }
         let fixes: Vec<TimedPose> = truth
             .positions

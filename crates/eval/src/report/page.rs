@@ -17,6 +17,31 @@ pub(crate) fn escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// `bytes` as a `data:` URI of type `mime`, base64-encoded (RFC 4648, with
+/// padding): how a page embeds an image and stays self-contained.
+pub(crate) fn data_uri(mime: &str, bytes: &[u8]) -> String {
+    const ALPHABET: &[u8; 64] =
+        b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = format!("data:{mime};base64,");
+    out.reserve(bytes.len().div_ceil(3) * 4);
+    for chunk in bytes.chunks(3) {
+        let b = [
+            chunk[0],
+            chunk.get(1).copied().unwrap_or(0),
+            chunk.get(2).copied().unwrap_or(0),
+        ];
+        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
+        for k in 0..4 {
+            if k <= chunk.len() {
+                out.push(char::from(ALPHABET[(n >> (18 - 6 * k)) as usize & 63]));
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
 /// A whole page: `title` (plain text, escaped) as the title and the first
 /// heading, then `body` (HTML) inside `<body {body_attributes}>`.
 pub(crate) fn page(title: &str, body_attributes: &str, body: &str) -> String {
@@ -67,5 +92,24 @@ mod tests {
         );
         assert!(t.contains("<tr><th>name</th><th>x</th></tr>"));
         assert!(t.contains("<tr><td>a&amp;b</td><td>1</td></tr>"));
+    }
+
+    #[test]
+    fn data_uris_are_base64_with_padding() {
+        // RFC 4648 section 10's test vectors.
+        for (bytes, encoded) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(
+                data_uri("text/plain", bytes.as_bytes()),
+                format!("data:text/plain;base64,{encoded}")
+            );
+        }
     }
 }

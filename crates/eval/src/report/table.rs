@@ -69,9 +69,6 @@ pub fn summary_table(result: &ComparisonResult) -> String {
         }
         rows.push(row);
     }
-    let widths: Vec<usize> = (0..rows[0].len())
-        .map(|c| rows.iter().map(|r| r[c].len()).max().unwrap_or(0))
-        .collect();
     let mut out = format!(
         "{}: {} steps, {} run(s), seed {}, noise scale {}, {:?} association\n",
         result.source,
@@ -81,6 +78,36 @@ pub fn summary_table(result: &ComparisonResult) -> String {
         result.config.noise_scale,
         result.config.association.rule
     );
+    out.push_str(&fixed_width(&rows));
+    out.push_str("ATE: mean over runs (median); other columns: mean over runs.\n");
+    if metered {
+        out.push_str(
+            "peak MiB: rise of the resident high-water mark while the estimator ran alone \
+             (a lower bound of its own peak).\n",
+        );
+    }
+    if let Some(bytes) = result.process_peak_memory_bytes {
+        out.push_str(&format!(
+            "process peak resident memory: {:.1} MiB (all estimators and runs)\n",
+            bytes as f64 / f64::from(1u32 << 20)
+        ));
+    }
+    for note in &result.notes {
+        out.push_str(&format!("note: {note}\n"));
+    }
+    out
+}
+
+/// `rows` as fixed-width text: the first row a header underlined with
+/// dashes, the first column left-aligned, the others right-aligned.
+pub(crate) fn fixed_width(rows: &[Vec<String>]) -> String {
+    let Some(first) = rows.first() else {
+        return String::new();
+    };
+    let widths: Vec<usize> = (0..first.len())
+        .map(|c| rows.iter().map(|r| r[c].len()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
     for (i, row) in rows.iter().enumerate() {
         let cells: Vec<String> = row
             .iter()
@@ -101,22 +128,6 @@ pub fn summary_table(result: &ComparisonResult) -> String {
             out.push_str(&"-".repeat(total));
             out.push('\n');
         }
-    }
-    out.push_str("ATE: mean over runs (median); other columns: mean over runs.\n");
-    if metered {
-        out.push_str(
-            "peak MiB: rise of the resident high-water mark while the estimator ran alone \
-             (a lower bound of its own peak).\n",
-        );
-    }
-    if let Some(bytes) = result.process_peak_memory_bytes {
-        out.push_str(&format!(
-            "process peak resident memory: {:.1} MiB (all estimators and runs)\n",
-            bytes as f64 / f64::from(1u32 << 20)
-        ));
-    }
-    for note in &result.notes {
-        out.push_str(&format!("note: {note}\n"));
     }
     out
 }

@@ -1,0 +1,245 @@
+//! Every laser estimator on the same laser stream, scored the same way: raw
+//! odometry (dead reckoning), scan-matching odometry alone (the pose graph's
+//! front end, without its loop closures), grid FastSLAM
+//! ([`run_grid_fastslam`]) and the laser pose graph ([`run_laser_pose_graph`]:
+//! iSAM2 online, a batch solve of the whole graph at the end). Each
+//! trajectory is scored by the relations metric ([`RelationsScore`], when
+//! relations are given) and by the ATE ([`TrajectoryScore`], where the
+//! stream has true poses). What `diptych compare` does on a laser log.
+//!
+//! Conventions: poses are `world_from_body` in the stream's world frame,
+//! one per step plus the initial pose (pose 0 first, at
+//! [`crate::pose_times`]); metres, radians (degrees in the relations
+//! metric, as its fields say), seconds.
+
+use crate::EvalError;
+use crate::grid_slam::{laser_run_ate, run_grid_fastslam};
+use crate::laser_slam::run_laser_pose_graph;
+use crate::relations::{RelationsScore, relations_score};
+use crate::results::TrajectoryScore;
+use crate::scoring::pose_times;
+use diptych_core::Stream;
+use diptych_datasets::relations::Relation;
+use diptych_fastslam::GridFastSlamConfig;
+use diptych_geometry::Se2;
+use diptych_laser::OccupancyGrid;
+use diptych_laser_graph::LaserPoseGraphConfig;
+use diptych_models::MotionModel;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::time::Instant;
+
+/// An estimator of the laser comparison.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LaserEstimator {
+    /// Dead reckoning: the controls composed through the stream's motion
+    /// model from the initial pose.
+    Odometry,
+    /// Scan-matching odometry alone: the pose graph's front end (each scan
+    /// matched against the current submap), before any loop closure.
+    ScanMatching,
+    /// Grid FastSLAM: the best particle's trajectory.
+    GridFastSlam,
+    /// The laser pose graph: iSAM2 online, a batch solve at the end.
+    PoseGraph,
+}
+
+impl LaserEstimator {
+    /// Every estimator, in report order.
+    pub const ALL: [LaserEstimator; 4] = [
+        LaserEstimator::Odometry,
+        LaserEstimator::ScanMatching,
+        LaserEstimator::GridFastSlam,
+        LaserEstimator::PoseGraph,
+    ];
+
+    /// The name in tables and file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Odometry => "odometry",
+            Self::ScanMatching => "scan-matching",
+            Self::GridFastSlam => "grid-fastslam",
+            Self::PoseGraph => "pose-graph",
+        }
+    }
+}
+
+impl fmt::Display for LaserEstimator {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The settings of the estimators (the same as `diptych gridslam` and
+/// `diptych laserslam` take).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LaserCompareConfig {
+    /// Grid FastSLAM.
+    pub grid: GridFastSlamConfig,
+    /// The pose graph; its front end is the scan-matching odometry.
+    pub graph: LaserPoseGraphConfig,
+}
+
+/// One estimator's run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LaserEntry {
+    /// Which estimator.
+    pub estimator: LaserEstimator,
+    /// The relations metric of its trajectory, when relations were given.
+    pub relations: Option<RelationsScore>,
+    /// Its ATE against the stream's true poses (a simulated world).
+    pub ate: Option<TrajectoryScore>,
+    /// Wall-clock time, s. Scan matching shares its run with the pose
+    /// graph: its time is the graph's less the back end's (iSAM2, closure
+    /// searches, final batch solve).
+    pub time_s: f64,
+    /// `time_s` over the scans of the stream, s.
+    pub time_per_scan_s: f64,
+    /// The trajectory (see the module documentation for its frame).
+    #[serde(skip)]
+    pub trajectory: Vec<Se2>,
+}
+
+/// The result of a laser comparison.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LaserComparison {
+    /// The log's name.
+    pub source: String,
+    /// Steps of the stream.
+    pub steps: usize,
+    /// Steps that carry a scan.
+    pub scans: usize,
+    /// Relations scored against (`None`: none given).
+    pub relations: Option<usize>,
+    /// The estimators' settings.
+    pub config: LaserCompareConfig,
+    /// One entry per estimator, in [`LaserEstimator::ALL`] order.
+    pub entries: Vec<LaserEntry>,
+    /// The time of each pose of the trajectories, s.
+    #[serde(skip)]
+    pub pose_times: Vec<f64>,
+    /// The best particle's map (grid FastSLAM).
+    #[serde(skip)]
+    pub grid_map: Option<OccupancyGrid>,
+    /// The pose graph's map: every node's scan at its final pose.
+    #[serde(skip)]
+    pub graph_map: Option<OccupancyGrid>,
+}
+
+impl LaserComparison {
+    /// The entry of `estimator`.
+    pub fn entry(&self, estimator: LaserEstimator) -> Option<&LaserEntry> {
+        self.entries.iter().find(|e| e.estimator == estimator)
+    }
+}
+
+/// Dead reckoning over `stream`: pose 0 the initial pose, then each step's
+/// controls composed through the stream's motion model.
+pub fn dead_reckoning(stream: &Stream) -> Vec<Se2> {
+    let mut pose = stream.initial_pose;
+    let mut poses = Vec::with_capacity(stream.steps.len() + 1);
+    poses.push(pose);
+    for step in &stream.steps {
+        pose = step
+            .controls
+            .iter()
+            .fold(pose, |x, u| stream.motion.predict(&x, u));
+        poses.push(pose);
+    }
+    poses
+}
+
+/// Runs every [`LaserEstimator`] on `stream` (named `source`) with
+/// `config` and scores each against `relations` and the stream's true
+/// poses.
+///
+/// Errors: a stream without scans ([`EvalError::Config`]), settings or a
+/// stream an estimator rejects, relations a trajectory cannot be scored on.
+pub fn compare_laser(
+    source: &str,
+    stream: &Stream,
+    config: &LaserCompareConfig,
+    relations: Option<&[Relation]>,
+) -> Result<LaserComparison, EvalError> {
+    let scans = stream.steps.iter().filter(|s| s.scan.is_some()).count();
+    if scans == 0 {
+        return Err(EvalError::Config(format!(
+            "{source}: no laser scans; the laser comparison needs a laser log"
+        )));
+    }
+    let times = pose_times(stream);
+    let entry = |estimator,
+                 relations: Option<RelationsScore>,
+                 trajectory: Vec<Se2>,
+                 time_s: f64|
+     -> Result<_, EvalError> {
+        Ok(LaserEntry {
+            estimator,
+            relations,
+            ate: laser_run_ate(stream, &trajectory)?,
+            time_s,
+            time_per_scan_s: time_s / scans as f64,
+            trajectory,
+        })
+    };
+    let start = Instant::now();
+    let odometry = dead_reckoning(stream);
+    let odometry_s = start.elapsed().as_secs_f64();
+    let odometry_relations = relations
+        .map(|r| relations_score(&times, &odometry, r))
+        .transpose()?;
+    let grid = run_grid_fastslam(stream, config.grid, relations, |_, _| {})?;
+    let graph = run_laser_pose_graph(stream, config.graph, relations, |_, _| {})?;
+    let back_end = graph.graph.times();
+    let front_end_s =
+        (graph.time_s - back_end.isam2_s - back_end.search_s - back_end.batch_s).max(0.0);
+    let graph_map = graph
+        .graph
+        .render_map()
+        .map_err(|e| EvalError::Plot {
+            figure: format!("{}-map", LaserEstimator::PoseGraph),
+            message: e.to_string(),
+        })?;
+    let entries = vec![
+        entry(
+            LaserEstimator::Odometry,
+            odometry_relations,
+            odometry,
+            odometry_s,
+        )?,
+        entry(
+            LaserEstimator::ScanMatching,
+            graph.local_relations.clone(),
+            graph.graph.local_trajectory(),
+            front_end_s,
+        )?,
+        LaserEntry {
+            estimator: LaserEstimator::GridFastSlam,
+            relations: grid.relations,
+            ate: grid.ate,
+            time_s: grid.time_s,
+            time_per_scan_s: grid.time_s / scans as f64,
+            trajectory: grid.estimate.trajectory,
+        },
+        LaserEntry {
+            estimator: LaserEstimator::PoseGraph,
+            relations: graph.relations,
+            ate: graph.ate,
+            time_s: graph.time_s,
+            time_per_scan_s: graph.time_s / scans as f64,
+            trajectory: graph.estimate.trajectory,
+        },
+    ];
+    Ok(LaserComparison {
+        source: source.to_string(),
+        steps: stream.steps.len(),
+        scans,
+        relations: relations.map(<[Relation]>::len),
+        config: *config,
+        entries,
+        pose_times: times,
+        grid_map: grid.filter.best().map(|p| p.map.clone()),
+        graph_map: Some(graph_map),
+    })
+}
