@@ -47,6 +47,44 @@ pub struct LaserLog {
     pub relations: Option<Vec<Relation>>,
 }
 
+/// Whether `spec` names a laser log [`open_laser`] reads: `sim:<laser
+/// world>`, an embedded laser log, or a file that is a bag (first line
+/// `#ROSBAG`), gzip-compressed (how CARMEN logs are shipped) or a CARMEN log
+/// (its first line that is not a `#` comment starts with a CARMEN message
+/// name). A file that cannot be read is not one; [`open_laser`] reports why.
+pub fn is_laser_spec(spec: &str) -> bool {
+    if let Some(world) = spec.strip_prefix("sim:") {
+        return LaserWorld::from_name(world).is_some();
+    }
+    let path = Path::new(spec);
+    if path.is_file() {
+        let Ok(bytes) = std::fs::read(path) else {
+            return false;
+        };
+        if bytes.starts_with(b"#ROSBAG") || bytes.starts_with(&[0x1f, 0x8b]) {
+            return true;
+        }
+        const MESSAGES: [&str; 6] = ["FLASER", "RLASER", "ROBOTLASER1", "RAWLASER1", "ODOM", "PARAM"];
+        return String::from_utf8_lossy(&bytes)
+            .lines()
+            .map(str::trim)
+            .find(|l| !l.is_empty() && !l.starts_with('#'))
+            .and_then(|l| l.split_whitespace().next())
+            .is_some_and(|word| MESSAGES.contains(&word));
+    }
+    is_embedded_laser_log(spec)
+}
+
+#[cfg(feature = "embedded")]
+fn is_embedded_laser_log(name: &str) -> bool {
+    crate::embedded::laser_log(name).is_some()
+}
+
+#[cfg(not(feature = "embedded"))]
+fn is_embedded_laser_log(_name: &str) -> bool {
+    false
+}
+
 /// Loads the laser log `spec` (see the module documentation).
 pub fn open_laser(spec: &str, options: &LaserSourceOptions) -> Result<LaserLog, DatasetError> {
     let done = |format, stream, relations| {

@@ -1,6 +1,6 @@
 //! Laser logs by name: simulated, embedded, CARMEN and bag files.
 
-use diptych_datasets::laser_source::{LaserSourceOptions, open_laser};
+use diptych_datasets::laser_source::{LaserSourceOptions, is_laser_spec, open_laser};
 
 #[test]
 fn every_kind_of_laser_source_opens() {
@@ -38,6 +38,28 @@ fn every_kind_of_laser_source_opens() {
             e.to_string().contains("nowhere") || e.to_string().contains("neither"),
             "{e}"
         );
+    }
+    std::fs::remove_dir_all(&dir).expect("clean up");
+}
+
+#[test]
+fn laser_specs_are_told_from_landmark_and_graph_inputs() {
+    for laser in ["sim:corridor-loop", "sim:room", "intel"] {
+        assert!(is_laser_spec(laser), "{laser}");
+    }
+    for other in ["sim:loop", "sim:nowhere", "victoria-park-raw", "no-such-log"] {
+        assert!(!is_laser_spec(other), "{other}");
+    }
+    let dir = std::env::temp_dir().join(format!("diptych-laser-spec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    for (name, text, laser) in [
+        ("a.clf", "# a comment\n\nODOM 0 0 0 0 0 0 1.0 h 0\n", true),
+        ("b.bag", "#ROSBAG V2.0\n", true),
+        ("c.g2o", "VERTEX_SE2 0 0 0 0\n", false),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).expect("write");
+        assert_eq!(is_laser_spec(path.to_str().expect("utf-8")), laser, "{name}");
     }
     std::fs::remove_dir_all(&dir).expect("clean up");
 }
