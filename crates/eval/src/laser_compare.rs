@@ -40,6 +40,7 @@ pub enum LaserEstimator {
     /// matched against the current submap), before any loop closure.
     ScanMatching,
     /// Grid FastSLAM: the best particle's trajectory.
+    #[serde(rename = "grid-fastslam")]
     GridFastSlam,
     /// The laser pose graph: iSAM2 online, a batch solve at the end.
     PoseGraph,
@@ -54,7 +55,7 @@ impl LaserEstimator {
         LaserEstimator::PoseGraph,
     ];
 
-    /// The name in tables and file names.
+    /// The name in tables, file names and JSON.
     pub fn name(self) -> &'static str {
         match self {
             Self::Odometry => "odometry",
