@@ -925,3 +925,57 @@ fn sweep_names_the_plan_file_and_what_is_wrong() {
     let stderr = sweep_fails(&["sweep", path_str(&path), "--out", path_str(&out), "--quiet"]);
     assert!(stderr.contains("no-such-log.json"), "{stderr}");
 }
+
+#[test]
+fn compare_on_a_laser_world_runs_every_laser_estimator_and_writes_its_report() {
+    let report = scratch("laser-compare-report");
+    let v = json(&[
+        "compare",
+        "sim:corridor-loop",
+        "--report",
+        report.to_str().expect("utf-8"),
+        "--json",
+        "--quiet",
+    ]);
+    let entries = v["entries"].as_array().expect("entries");
+    let names: Vec<&str> = entries
+        .iter()
+        .map(|e| e["estimator"].as_str().expect("name"))
+        .collect();
+    assert_eq!(
+        names,
+        ["odometry", "scan-matching", "grid-fastslam", "pose-graph"]
+    );
+    let error = |k: usize| {
+        entries[k]["relations"]["abs_translation_m"]["mean"]
+            .as_f64()
+            .expect("relations")
+    };
+    for (k, entry) in entries.iter().enumerate() {
+        assert!(error(k).is_finite(), "{entry}");
+        assert!(entry["ate"]["rmse"].is_number(), "{entry}");
+        assert!(entry["time_per_scan_s"].is_number(), "{entry}");
+    }
+    assert!(error(3) < 0.1 && error(3) < error(0), "{v}");
+    for file in [
+        "metrics.json",
+        "metrics.csv",
+        "report.html",
+        "pose-graph.tum",
+        "truth.tum",
+        "grid-fastslam-map.png",
+        "pose-graph-map.pgm",
+    ] {
+        assert!(report.join(file).is_file(), "{file} not written");
+    }
+}
+
+#[test]
+fn compare_refuses_landmark_options_on_a_laser_log_and_relations_on_a_landmark_stream() {
+    let out = diptych(&["compare", "sim:room", "--estimators", "ekf", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--estimators"));
+    let out = diptych(&["compare", "sim:loop", "--relations", "r.txt", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not one"));
+}

@@ -302,14 +302,19 @@ impl Default for DemoArgs {
 #[derive(Debug, Args)]
 pub struct CompareArgs {
     /// The step stream (a simulated world is re-simulated for every run).
+    /// A laser log (a simulated laser world, `intel`, a CARMEN log, a bag)
+    /// runs the laser comparison instead: raw odometry, scan matching
+    /// alone, grid FastSLAM and the laser pose graph, once each.
     #[command(flatten)]
     pub dataset: DatasetArgs,
-    /// Comma-separated estimators (default: all available).
+    /// Comma-separated estimators (default: all available; landmark
+    /// streams only).
     #[arg(long, value_delimiter = ',')]
     pub estimators: Option<Vec<String>>,
-    /// Particles of the FastSLAM estimators.
-    #[arg(long, default_value_t = 100)]
-    pub particles: usize,
+    /// Particles of the FastSLAM estimators (default: 100; grid FastSLAM
+    /// on a laser log: 30).
+    #[arg(long)]
+    pub particles: Option<usize>,
     /// Monte Carlo runs.
     #[arg(long, default_value_t = 20)]
     pub runs: usize,
@@ -335,6 +340,11 @@ pub struct CompareArgs {
     /// Write metrics, trajectories, figures and report.html into this directory.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Score a laser log against this Kümmerle relations file (an embedded
+    /// log or a simulated world is scored against its own relations
+    /// without it).
+    #[arg(long)]
+    pub relations: Option<PathBuf>,
     /// Print the metrics as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,

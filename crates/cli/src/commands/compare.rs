@@ -1,8 +1,14 @@
-//! `diptych compare`: every chosen estimator on the same step stream.
+//! `diptych compare`: every chosen estimator on the same step stream, or
+//! on a laser log every laser estimator (raw odometry, scan matching alone,
+//! grid FastSLAM, the pose graph).
 
 use crate::CliError;
-use crate::args::{AssociationArgs, CompareArgs, DatasetArgs, DemoArgs};
-use crate::load::{load, source_options};
+use crate::args::{AssociationArgs, CompareArgs, DatasetArgs, DemoArgs, LaserInputArgs};
+use crate::load::{load, load_laser, source_options};
+use diptych_datasets::laser_source::is_laser_spec;
+use diptych_datasets::relations::read_relations_file;
+use diptych_eval::{LaserCompareConfig, compare_laser, write_laser_report};
+use diptych_fastslam::GridFastSlamConfig;
 use diptych_core::Exclusion;
 use diptych_eval::{CompareConfig, EstimatorKind, Progress, StreamSource, compare};
 use indicatif::MultiProgress;
@@ -36,7 +42,7 @@ fn has_known_ids(source: &StreamSource) -> bool {
 
 fn config(args: &CompareArgs, source: &StreamSource) -> Result<CompareConfig, CliError> {
     let mut config = CompareConfig {
-        particles: args.particles,
+        particles: args.particles.unwrap_or(LANDMARK_PARTICLES),
         runs: args.runs,
         seed: args.seed,
         noise_scale: args.noise_scale,
@@ -58,7 +64,18 @@ fn config(args: &CompareArgs, source: &StreamSource) -> Result<CompareConfig, Cl
     Ok(config)
 }
 
+/// Particles of the landmark FastSLAM estimators without `--particles`.
+const LANDMARK_PARTICLES: usize = 100;
+
 pub fn run(args: &CompareArgs) -> Result<(), CliError> {
+    if is_laser_spec(&args.dataset.input) {
+        return run_laser(args);
+    }
+    if args.relations.is_some() {
+        return Err(CliError::msg(
+            "--relations scores a laser log; this input is not one",
+        ));
+    }
     let source = source(args)?;
     let config = config(args, &source)?;
     let progress = if args.quiet {
@@ -82,6 +99,60 @@ pub fn run(args: &CompareArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The laser comparison on the laser log `args` names (see
+/// [`compare_laser`]): grid FastSLAM and the pose graph with the settings
+/// `diptych gridslam` and `diptych laserslam` default to, the simulated
+/// world's seed `--seed`.
+fn run_laser(args: &CompareArgs) -> Result<(), CliError> {
+    if args.estimators.is_some() {
+        return Err(CliError::msg(
+            "--estimators chooses landmark estimators; a laser log runs every laser estimator",
+        ));
+    }
+    let data = load_laser(&LaserInputArgs {
+        input: args.dataset.input.clone(),
+        range_min: None,
+        range_max: None,
+        sim_seed: args.seed,
+        steps: None,
+    })?;
+    let name = data.name.as_str();
+    let relations = match &args.relations {
+        Some(path) => Some(read_relations_file(path)?),
+        None => data.relations.clone(),
+    };
+    let defaults = LaserCompareConfig::default();
+    let config = LaserCompareConfig {
+        grid: GridFastSlamConfig {
+            particles: args.particles.unwrap_or(defaults.grid.particles),
+            seed: args.seed,
+            ..defaults.grid
+        },
+        ..defaults
+    };
+    if !args.quiet {
+        eprintln!(
+            "compare: {name} ({} steps): odometry, scan matching, grid FastSLAM ({} particles), pose graph",
+            data.stream.steps.len(),
+            config.grid.particles
+        );
+    }
+    let fail = |e: diptych_eval::EvalError| CliError::msg(format!("{name}: {e}"));
+    let result = compare_laser(name, &data.stream, &config, relations.as_deref()).map_err(fail)?;
+    if let Some(dir) = &args.report {
+        write_laser_report(&result, &data.stream, dir).map_err(fail)?;
+    }
+    if args.json {
+        outln!("{}", result.to_json().map_err(fail)?);
+    } else {
+        outln!("{}", result.summary_table().trim_end());
+        if let Some(dir) = &args.report {
+            outln!("report: {}", dir.join("report.html").display());
+        }
+    }
+    Ok(())
+}
+
 /// The world the demo runs on.
 pub const DEMO_WORLD: &str = "sim:loop";
 
@@ -96,7 +167,7 @@ pub fn demo(args: &DemoArgs) -> Result<(), CliError> {
             repair_information: false,
         },
         estimators: None,
-        particles: 100,
+        particles: None,
         runs: args.runs,
         seed: args.seed,
         noise_scale: 1.0,
@@ -109,6 +180,7 @@ pub fn demo(args: &DemoArgs) -> Result<(), CliError> {
         time_limit: None,
         sequential: false,
         report: Some(args.report.clone()),
+        relations: None,
         json: false,
         quiet: args.quiet,
     };
