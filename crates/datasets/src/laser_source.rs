@@ -64,7 +64,14 @@ pub fn is_laser_spec(spec: &str) -> bool {
         if bytes.starts_with(b"#ROSBAG") || bytes.starts_with(&[0x1f, 0x8b]) {
             return true;
         }
-        const MESSAGES: [&str; 6] = ["FLASER", "RLASER", "ROBOTLASER1", "RAWLASER1", "ODOM", "PARAM"];
+        const MESSAGES: [&str; 6] = [
+            "FLASER",
+            "RLASER",
+            "ROBOTLASER1",
+            "RAWLASER1",
+            "ODOM",
+            "PARAM",
+        ];
         return String::from_utf8_lossy(&bytes)
             .lines()
             .map(str::trim)

@@ -47,7 +47,12 @@ fn laser_specs_are_told_from_landmark_and_graph_inputs() {
     for laser in ["sim:corridor-loop", "sim:room", "intel"] {
         assert!(is_laser_spec(laser), "{laser}");
     }
-    for other in ["sim:loop", "sim:nowhere", "victoria-park-raw", "no-such-log"] {
+    for other in [
+        "sim:loop",
+        "sim:nowhere",
+        "victoria-park-raw",
+        "no-such-log",
+    ] {
         assert!(!is_laser_spec(other), "{other}");
     }
     let dir = std::env::temp_dir().join(format!("diptych-laser-spec-{}", std::process::id()));
@@ -59,7 +64,11 @@ fn laser_specs_are_told_from_landmark_and_graph_inputs() {
     ] {
         let path = dir.join(name);
         std::fs::write(&path, text).expect("write");
-        assert_eq!(is_laser_spec(path.to_str().expect("utf-8")), laser, "{name}");
+        assert_eq!(
+            is_laser_spec(path.to_str().expect("utf-8")),
+            laser,
+            "{name}"
+        );
     }
     std::fs::remove_dir_all(&dir).expect("clean up");
 }

@@ -37,14 +37,7 @@ pub(crate) fn laser_run_ate(
     stream: &Stream,
     trajectory: &[Se2],
 ) -> Result<Option<TrajectoryScore>, EvalError> {
-    Ok(score_estimate(
-        stream,
-        trajectory,
-        &[],
-        None,
-        &ScoreSettings::default(),
-    )?
-    .ate)
+    Ok(score_estimate(stream, trajectory, &[], None, &ScoreSettings::default())?.ate)
 }
 
 /// A grid FastSLAM filter with `config`, reset on `stream` and ready for

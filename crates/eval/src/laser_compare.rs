@@ -195,13 +195,10 @@ pub fn compare_laser(
     let back_end = graph.graph.times();
     let front_end_s =
         (graph.time_s - back_end.isam2_s - back_end.search_s - back_end.batch_s).max(0.0);
-    let graph_map = graph
-        .graph
-        .render_map()
-        .map_err(|e| EvalError::Plot {
-            figure: format!("{}-map", LaserEstimator::PoseGraph),
-            message: e.to_string(),
-        })?;
+    let graph_map = graph.graph.render_map().map_err(|e| EvalError::Plot {
+        figure: format!("{}-map", LaserEstimator::PoseGraph),
+        message: e.to_string(),
+    })?;
     let entries = vec![
         entry(
             LaserEstimator::Odometry,

@@ -24,16 +24,29 @@ fn the_pose_graph_beats_scan_matching_beats_odometry_and_the_report_is_whole() {
     )
     .expect("compares");
     assert_eq!(
-        result.entries.iter().map(|e| e.estimator).collect::<Vec<_>>(),
+        result
+            .entries
+            .iter()
+            .map(|e| e.estimator)
+            .collect::<Vec<_>>(),
         LaserEstimator::ALL
     );
     assert_eq!(result.relations, Some(relations.len()));
     let error = |estimator| {
         let entry = result.entry(estimator).expect("entry");
-        assert_eq!(entry.trajectory.len(), stream.steps.len() + 1, "{estimator}");
+        assert_eq!(
+            entry.trajectory.len(),
+            stream.steps.len() + 1,
+            "{estimator}"
+        );
         assert!(entry.ate.is_some(), "{estimator}: no ATE");
         assert!(entry.time_s >= 0.0 && entry.time_per_scan_s >= 0.0);
-        let mean = entry.relations.as_ref().expect("relations").abs_translation_m.mean;
+        let mean = entry
+            .relations
+            .as_ref()
+            .expect("relations")
+            .abs_translation_m
+            .mean;
         // The same metric as every other laser test's.
         assert_eq!(mean, loop_relations_error(&stream, &entry.trajectory));
         mean

@@ -5,12 +5,12 @@
 use crate::CliError;
 use crate::args::{AssociationArgs, CompareArgs, DatasetArgs, DemoArgs, LaserInputArgs};
 use crate::load::{load, load_laser, source_options};
+use diptych_core::Exclusion;
 use diptych_datasets::laser_source::is_laser_spec;
 use diptych_datasets::relations::read_relations_file;
+use diptych_eval::{CompareConfig, EstimatorKind, Progress, StreamSource, compare};
 use diptych_eval::{LaserCompareConfig, compare_laser, write_laser_report};
 use diptych_fastslam::GridFastSlamConfig;
-use diptych_core::Exclusion;
-use diptych_eval::{CompareConfig, EstimatorKind, Progress, StreamSource, compare};
 use indicatif::MultiProgress;
 
 /// The source: a simulated world by name (re-simulated per run), anything

@@ -20,6 +20,9 @@ use diptych_core::Stream;
 use diptych_laser::{MapImage, OccupancyGrid};
 use std::path::Path;
 
+/// Report files: `(name, bytes)`.
+type Files = Vec<(String, Vec<u8>)>;
+
 /// The page's self-test (see the module documentation).
 const SELFTEST: &str = r#"<script>
 window.addEventListener('load', function () {
@@ -75,7 +78,8 @@ impl LaserComparison {
                 e.estimator.to_string(),
                 mean_std(e.relations.as_ref(), |r| r.abs_translation_m),
                 mean_std(e.relations.as_ref(), |r| r.abs_rotation_deg),
-                e.ate.map_or_else(|| "-".into(), |a| format!("{:.3}", a.rmse)),
+                e.ate
+                    .map_or_else(|| "-".into(), |a| format!("{:.3}", a.rmse)),
                 format!("{:.2}", e.time_s),
                 format!("{:.2}", 1e3 * e.time_per_scan_s),
             ]);
@@ -130,10 +134,7 @@ impl LaserComparison {
 
 /// The map files of `grid` as `name`: `.pgm`, `.yaml`, `.png`; and the
 /// PNG's bytes.
-fn map_files(
-    name: &str,
-    grid: &OccupancyGrid,
-) -> Result<(Vec<(String, Vec<u8>)>, Vec<u8>), EvalError> {
+fn map_files(name: &str, grid: &OccupancyGrid) -> Result<(Files, Vec<u8>), EvalError> {
     let fail = |message: String| EvalError::Plot {
         figure: name.to_string(),
         message,
@@ -163,7 +164,7 @@ pub fn write_laser_report(
     dir: &Path,
 ) -> Result<(), EvalError> {
     let time = |k: usize| result.pose_times.get(k).copied().unwrap_or(k as f64);
-    let mut files: Vec<(String, Vec<u8>)> = vec![
+    let mut files: Files = vec![
         ("metrics.json".into(), result.to_json()?.into_bytes()),
         ("metrics.csv".into(), result.to_csv().into_bytes()),
         ("summary.txt".into(), result.summary_table().into_bytes()),
@@ -174,7 +175,11 @@ pub fn write_laser_report(
             planar_tum(time, e.trajectory.iter().copied().enumerate()).into_bytes(),
         ));
     }
-    if let Some(text) = stream.truth.as_ref().and_then(|t| truth_tum(time, &t.poses)) {
+    if let Some(text) = stream
+        .truth
+        .as_ref()
+        .and_then(|t| truth_tum(time, &t.poses))
+    {
         files.push(("truth.tum".into(), text.into_bytes()));
     }
     let mut panels = String::new();

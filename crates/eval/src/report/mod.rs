@@ -211,10 +211,15 @@ pub(crate) fn planar_tum(
 
 /// The TUM text of the known true poses (`None` without any).
 pub(crate) fn truth_tum(time: impl Fn(usize) -> f64, poses: &[Option<Se2>]) -> Option<String> {
-    poses
-        .iter()
-        .any(Option::is_some)
-        .then(|| planar_tum(time, poses.iter().enumerate().filter_map(|(k, p)| p.map(|p| (k, p)))))
+    poses.iter().any(Option::is_some).then(|| {
+        planar_tum(
+            time,
+            poses
+                .iter()
+                .enumerate()
+                .filter_map(|(k, p)| p.map(|p| (k, p))),
+        )
+    })
 }
 
 /// `(file name, TUM text)` of every trajectory of the report.

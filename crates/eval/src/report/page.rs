@@ -20,8 +20,7 @@ pub(crate) fn escape(s: &str) -> String {
 /// `bytes` as a `data:` URI of type `mime`, base64-encoded (RFC 4648, with
 /// padding): how a page embeds an image and stays self-contained.
 pub(crate) fn data_uri(mime: &str, bytes: &[u8]) -> String {
-    const ALPHABET: &[u8; 64] =
-        b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut out = format!("data:{mime};base64,");
     out.reserve(bytes.len().div_ceil(3) * 4);
     for chunk in bytes.chunks(3) {
