@@ -978,4 +978,11 @@ fn compare_refuses_landmark_options_on_a_laser_log_and_relations_on_a_landmark_s
     let out = diptych(&["compare", "sim:loop", "--relations", "r.txt", "--quiet"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not one"));
+    let out = diptych(&["compare", "sim:nowhere", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("loop") && stderr.contains("corridor-loop"),
+        "{stderr}"
+    );
 }

@@ -6,6 +6,7 @@ use crate::CliError;
 use crate::args::{AssociationArgs, CompareArgs, DatasetArgs, DemoArgs, LaserInputArgs};
 use crate::load::{load, load_laser, source_options};
 use diptych_core::Exclusion;
+use diptych_datasets::laser_simulator::LASER_WORLDS;
 use diptych_datasets::laser_source::is_laser_spec;
 use diptych_datasets::relations::read_relations_file;
 use diptych_eval::{CompareConfig, EstimatorKind, Progress, StreamSource, compare};
@@ -18,7 +19,10 @@ use indicatif::MultiProgress;
 fn source(args: &CompareArgs) -> Result<StreamSource, CliError> {
     if args.dataset.input.starts_with("sim:") {
         return match StreamSource::from_name(&args.dataset.input) {
-            Some(source) => source.map_err(|e| CliError::msg(e.to_string())),
+            Some(source) => source.map_err(|e| {
+                let laser: Vec<&str> = LASER_WORLDS.iter().map(|(n, _)| *n).collect();
+                CliError::msg(format!("{e}; laser worlds: {}", laser.join(", ")))
+            }),
             None => Err(CliError::msg(format!(
                 "unknown world {}",
                 args.dataset.input
