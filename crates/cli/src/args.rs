@@ -304,7 +304,11 @@ pub struct CompareArgs {
     /// The step stream (a simulated world is re-simulated for every run).
     /// A laser log (a simulated laser world, `intel`, a CARMEN log, a bag)
     /// runs the laser comparison instead: raw odometry, scan matching
-    /// alone, grid FastSLAM and the laser pose graph, once each.
+    /// alone, grid FastSLAM and the laser pose graph, once each, with the
+    /// settings `gridslam` and `laserslam` default to (`--seed` seeds grid
+    /// FastSLAM and the simulated world; `--runs`, `--noise-scale`, the
+    /// association options, `--time-limit` and `--sequential` are for
+    /// landmark streams).
     #[command(flatten)]
     pub dataset: DatasetArgs,
     /// Comma-separated estimators (default: all available; landmark
