@@ -6,7 +6,7 @@
 //! made. A trajectory therefore has `steps.len() + 1` poses.
 
 use diptych_geometry::Se2;
-use diptych_models::{AnyMotionModel, Control};
+use diptych_models::{AnyMotionModel, Control, MotionModel};
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -153,6 +153,23 @@ fn pose_finite(pose: &Se2) -> bool {
 }
 
 impl Stream {
+    /// Dead reckoning: pose 0 the initial pose, then each step's controls
+    /// composed through [`Stream::motion`] (world frame, one pose per step
+    /// after pose 0).
+    pub fn dead_reckoning(&self) -> Vec<Se2> {
+        let mut pose = self.initial_pose;
+        let mut poses = Vec::with_capacity(self.steps.len() + 1);
+        poses.push(pose);
+        for step in &self.steps {
+            pose = step
+                .controls
+                .iter()
+                .fold(pose, |x, u| self.motion.predict(&x, u));
+            poses.push(pose);
+        }
+        poses
+    }
+
     /// Checks the stream's invariants: every number finite, motion
     /// parameters the model accepts, every control of the kind
     /// [`Stream::motion`] interprets with a non-negative `dt`,

@@ -4,7 +4,7 @@
 use diptych_core::{SensorKind, Stream};
 use diptych_datasets::simulator::{ControlKind, SIM_WORLDS, SimConfig, SimWorld, simulate};
 use diptych_geometry::{LieGroup, Se2};
-use diptych_models::{Control, MeasurementModel, MotionModel, RangeBearing2, VelocityControl};
+use diptych_models::{Control, MeasurementModel, RangeBearing2, VelocityControl};
 
 fn run(config: &SimConfig) -> Stream {
     simulate(config).expect("valid configuration")
@@ -29,17 +29,6 @@ fn truth_poses(s: &Stream) -> Vec<Se2> {
         .iter()
         .map(|p| p.expect("known"))
         .collect()
-}
-
-fn dead_reckon(s: &Stream) -> Vec<Se2> {
-    let model = s.motion;
-    let mut pose = s.initial_pose;
-    let mut out = vec![pose];
-    for st in &s.steps {
-        pose = st.controls.iter().fold(pose, |p, u| model.predict(&p, u));
-        out.push(pose);
-    }
-    out
 }
 
 #[test]
@@ -78,7 +67,7 @@ fn noise_free_controls_and_observations_are_exact() {
             ..noise_free("manhattan")
         });
         let truth = s.truth.as_ref().expect("truth");
-        for (dr, t) in dead_reckon(&s).iter().zip(truth_poses(&s)) {
+        for (dr, t) in s.dead_reckoning().iter().zip(truth_poses(&s)) {
             assert!(
                 dr.local(&t).norm() < 1e-9,
                 "{kind:?}: dead reckoning leaves the truth"
@@ -203,7 +192,7 @@ fn noisy_loop_returns_near_its_start_and_controls_are_noisy() {
     let poses = truth_poses(&s);
     let gap = (poses[0].translation - poses.last().expect("pose").translation).norm();
     assert!(gap < 2.0, "true loop ends {gap} m from the start");
-    let dr_end = *dead_reckon(&s).last().expect("pose");
+    let dr_end = *s.dead_reckoning().last().expect("pose");
     let dr_error = (dr_end.translation - poses.last().expect("pose").translation).norm();
     assert!(dr_error > 1e-3, "controls must carry noise");
     let noise_free = run(&SimConfig {

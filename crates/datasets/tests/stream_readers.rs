@@ -11,7 +11,7 @@ use diptych_datasets::victoria::{
 };
 use diptych_datasets::{DatasetError, ParseError};
 use diptych_geometry::Se2;
-use diptych_models::{AckermannControl, Control, MotionModel, VelocityControl, wrap_angle};
+use diptych_models::{AckermannControl, Control, VelocityControl, wrap_angle};
 use std::path::Path;
 
 fn victoria() -> Stream {
@@ -26,17 +26,6 @@ fn mrclam() -> Stream {
         Some(Ok(s)) => s,
         other => panic!("embedded MRCLAM: {other:?}"),
     }
-}
-
-fn dead_reckon(stream: &Stream) -> Vec<Se2> {
-    let model = stream.motion;
-    let mut pose = stream.initial_pose;
-    let mut path = vec![pose];
-    for step in &stream.steps {
-        pose = step.controls.iter().fold(pose, |p, u| model.predict(&p, u));
-        path.push(pose);
-    }
-    path
 }
 
 fn parse_error(result: Result<impl std::fmt::Debug, DatasetError>) -> ParseError {
@@ -114,7 +103,7 @@ fn victoria_park_controls_cover_time_and_distance() {
 #[test]
 fn victoria_park_dead_reckoning_matches_the_dataset_note() {
     let s = victoria();
-    let end = *dead_reckon(&s).last().expect("a pose");
+    let end = *s.dead_reckoning().last().expect("a pose");
     // The dataset note integrates the same model (Euler, 25 ms) to (-166.9, -234.8).
     assert!(
         (end.x() + 166.9).abs() < 1.0 && (end.y() + 234.8).abs() < 1.0,
@@ -186,7 +175,7 @@ fn mrclam_measurements_agree_with_vicon() {
 #[test]
 fn mrclam_dead_reckoning_drifts_as_documented() {
     let s = mrclam();
-    let path = dead_reckon(&s);
+    let path = s.dead_reckoning();
     let truth = s.truth.as_ref().expect("truth");
     let end = (path.last().expect("pose").translation
         - truth

@@ -24,7 +24,6 @@ use diptych_fastslam::GridFastSlamConfig;
 use diptych_geometry::Se2;
 use diptych_laser::OccupancyGrid;
 use diptych_laser_graph::LaserPoseGraphConfig;
-use diptych_models::MotionModel;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::time::Instant;
@@ -135,22 +134,6 @@ impl LaserComparison {
     }
 }
 
-/// Dead reckoning over `stream`: pose 0 the initial pose, then each step's
-/// controls composed through the stream's motion model.
-pub fn dead_reckoning(stream: &Stream) -> Vec<Se2> {
-    let mut pose = stream.initial_pose;
-    let mut poses = Vec::with_capacity(stream.steps.len() + 1);
-    poses.push(pose);
-    for step in &stream.steps {
-        pose = step
-            .controls
-            .iter()
-            .fold(pose, |x, u| stream.motion.predict(&x, u));
-        poses.push(pose);
-    }
-    poses
-}
-
 /// Runs every [`LaserEstimator`] on `stream` (named `source`) with
 /// `config` and scores each against `relations` and the stream's true
 /// poses.
@@ -185,7 +168,7 @@ pub fn compare_laser(
         })
     };
     let start = Instant::now();
-    let odometry = dead_reckoning(stream);
+    let odometry = stream.dead_reckoning();
     let odometry_s = start.elapsed().as_secs_f64();
     let odometry_relations = relations
         .map(|r| relations_score(&times, &odometry, r))

@@ -118,7 +118,7 @@ pub use error::EvalError;
 pub use estimators::{EstimatorKind, Snapshot, TrackedEstimator};
 pub use grid_slam::{GridSlamRun, run_grid_fastslam, start_grid_fastslam};
 pub use laser_compare::{
-    LaserCompareConfig, LaserComparison, LaserEntry, LaserEstimator, compare_laser, dead_reckoning,
+    LaserCompareConfig, LaserComparison, LaserEntry, LaserEstimator, compare_laser,
 };
 pub use laser_slam::{LaserSlamRun, run_laser_pose_graph};
 pub use loop_closure::{

@@ -10,7 +10,6 @@ use corridor::{corridor, loop_relations_error as relations_error};
 use diptych_core::{OnlineEstimator, Stream};
 use diptych_fastslam::{GridFastSlam, GridFastSlamConfig, Proposal};
 use diptych_geometry::Se2;
-use diptych_models::MotionModel;
 
 fn run(stream: &Stream, proposal: Proposal, particles: usize, seed: u64) -> Vec<Se2> {
     let config = GridFastSlamConfig {
@@ -27,23 +26,10 @@ fn run(stream: &Stream, proposal: Proposal, particles: usize, seed: u64) -> Vec<
     filter.estimate().trajectory
 }
 
-fn odometry(stream: &Stream) -> Vec<Se2> {
-    let mut pose = stream.initial_pose;
-    let mut poses = vec![pose];
-    for step in &stream.steps {
-        pose = step
-            .controls
-            .iter()
-            .fold(pose, |x, u| stream.motion.predict(&x, u));
-        poses.push(pose);
-    }
-    poses
-}
-
 #[test]
 fn the_improved_proposal_closes_the_loop_and_beats_motion_and_odometry() {
     let stream = corridor(3, 3.0);
-    let raw = relations_error(&stream, &odometry(&stream));
+    let raw = relations_error(&stream, &stream.dead_reckoning());
     let improved = relations_error(&stream, &run(&stream, Proposal::Improved, 30, 1));
     let motion = relations_error(&stream, &run(&stream, Proposal::Motion, 30, 1));
     assert!(improved < 0.15, "improved {improved} m (odometry {raw} m)");
@@ -60,7 +46,7 @@ fn the_improved_proposal_closes_the_loop_and_beats_motion_and_odometry() {
 #[test]
 fn scan_matched_odometry_beats_raw_odometry() {
     let stream = corridor(4, 3.0);
-    let raw = relations_error(&stream, &odometry(&stream));
+    let raw = relations_error(&stream, &stream.dead_reckoning());
     let scan_odometry = relations_error(&stream, &run(&stream, Proposal::ScanOdometry, 30, 2));
     assert!(
         scan_odometry < raw,

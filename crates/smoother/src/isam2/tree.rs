@@ -1026,7 +1026,10 @@ mod tests {
         let mut buffers = Buffers::default();
         buffers.give(Vec::with_capacity(900));
         let small = buffers.take(100);
-        assert!(small.capacity() < 900, "a small clique got the large buffer");
+        assert!(
+            small.capacity() < 900,
+            "a small clique got the large buffer"
+        );
         let large = buffers.take(600);
         assert_eq!(large.capacity(), 900, "the buffer fits and is reused");
         assert!(buffers.0.is_empty());
