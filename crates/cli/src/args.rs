@@ -232,6 +232,11 @@ pub struct LaserslamArgs {
     /// below this, in [0, 1] (0: never).
     #[arg(long, default_value_t = 1e-3)]
     pub retract_weight: f64,
+    /// After an iSAM2 update that added loop closures, relinearise the
+    /// whole graph up to this many times (until the closed node moves
+    /// less than 1 mm) so the online estimate follows the closure.
+    #[arg(long, default_value_t = 10)]
+    pub closure_iterations: usize,
     /// Write the map drawn from the optimised nodes here: `<path>.pgm`,
     /// `<path>.yaml` (ROS map_server) and `<path>.png`.
     #[arg(long)]

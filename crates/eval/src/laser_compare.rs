@@ -2,7 +2,11 @@
 //! odometry (dead reckoning), scan-matching odometry alone (the pose graph's
 //! front end, without its loop closures), grid FastSLAM
 //! ([`run_grid_fastslam`]) and the laser pose graph ([`run_laser_pose_graph`]:
-//! iSAM2 online, a batch solve of the whole graph at the end). Each
+//! iSAM2 online, a batch solve of the whole graph at the end; both its
+//! online estimate at the last step and the batch solution are scored).
+//! The pose graph runs first, so that grid FastSLAM's particles can be
+//! recorded around the pose graph's largest loop closure
+//! ([`crate::laser_views`]). Each
 //! trajectory is scored by the relations metric ([`RelationsScore`], when
 //! relations are given) and by the ATE ([`TrajectoryScore`], where the
 //! stream has true poses). What `diptych compare` does on a laser log.
@@ -15,15 +19,16 @@
 use crate::EvalError;
 use crate::grid_slam::{laser_run_ate, run_grid_fastslam};
 use crate::laser_slam::run_laser_pose_graph;
+use crate::laser_views::{ClosureView, FilterFrame, GraphFrame, GraphRecorder, GridRecorder};
 use crate::relations::{RelationsScore, relations_score};
 use crate::results::TrajectoryScore;
 use crate::scoring::pose_times;
-use diptych_core::Stream;
+use diptych_core::{OnlineEstimator, Stream};
 use diptych_datasets::relations::Relation;
 use diptych_fastslam::GridFastSlamConfig;
 use diptych_geometry::Se2;
 use diptych_laser::OccupancyGrid;
-use diptych_laser_graph::LaserPoseGraphConfig;
+use diptych_laser_graph::{BackendTimes, LaserGraphCounts, LaserPoseGraphConfig};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::time::Instant;
@@ -41,16 +46,20 @@ pub enum LaserEstimator {
     /// Grid FastSLAM: the best particle's trajectory.
     #[serde(rename = "grid-fastslam")]
     GridFastSlam,
+    /// The laser pose graph's online estimate: iSAM2's after the last
+    /// step, before the final batch solve.
+    PoseGraphOnline,
     /// The laser pose graph: iSAM2 online, a batch solve at the end.
     PoseGraph,
 }
 
 impl LaserEstimator {
     /// Every estimator, in report order.
-    pub const ALL: [LaserEstimator; 4] = [
+    pub const ALL: [LaserEstimator; 5] = [
         LaserEstimator::Odometry,
         LaserEstimator::ScanMatching,
         LaserEstimator::GridFastSlam,
+        LaserEstimator::PoseGraphOnline,
         LaserEstimator::PoseGraph,
     ];
 
@@ -60,6 +69,7 @@ impl LaserEstimator {
             Self::Odometry => "odometry",
             Self::ScanMatching => "scan-matching",
             Self::GridFastSlam => "grid-fastslam",
+            Self::PoseGraphOnline => "pose-graph-online",
             Self::PoseGraph => "pose-graph",
         }
     }
@@ -90,15 +100,34 @@ pub struct LaserEntry {
     pub relations: Option<RelationsScore>,
     /// Its ATE against the stream's true poses (a simulated world).
     pub ate: Option<TrajectoryScore>,
-    /// Wall-clock time, s. Scan matching shares its run with the pose
-    /// graph: its time is the graph's less the back end's (iSAM2, closure
-    /// searches, final batch solve).
+    /// Wall-clock time, s, without the report's recording. Scan matching
+    /// shares its run with the pose graph: its time is the graph's less
+    /// the back end's (iSAM2, closure searches, final batch solve); the
+    /// online estimate's is the graph's less the final batch solve.
     pub time_s: f64,
     /// `time_s` over the scans of the stream, s.
     pub time_per_scan_s: f64,
     /// The trajectory (see the module documentation for its frame).
     #[serde(skip)]
     pub trajectory: Vec<Se2>,
+    /// Each step's processing time, s (empty for an estimator that is not
+    /// run step by step on its own: odometry, scan matching, the online
+    /// estimate).
+    #[serde(skip)]
+    pub step_time_s: Vec<f64>,
+}
+
+/// A loop closure of the pose graph, as the report draws it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClosureEdge {
+    /// The anchor node (the constraint is `anchor_from_node`).
+    pub anchor: usize,
+    /// The node whose scan was matched.
+    pub node: usize,
+    /// The robust kernel's weight at the final solve (or when retracted).
+    pub weight: f64,
+    /// Whether it was retracted from the graph.
+    pub retracted: bool,
 }
 
 /// The result of a laser comparison.
@@ -125,6 +154,25 @@ pub struct LaserComparison {
     /// The pose graph's map: every node's scan at its final pose.
     #[serde(skip)]
     pub graph_map: Option<OccupancyGrid>,
+    /// The pose graph's counts (nodes, submaps, searches, closures).
+    pub graph_counts: LaserGraphCounts,
+    /// The pose graph's back-end times.
+    pub graph_times: BackendTimes,
+    /// The pose graph's final node poses.
+    #[serde(skip)]
+    pub graph_nodes: Vec<Se2>,
+    /// Its accepted loop closures (kept and retracted).
+    #[serde(skip)]
+    pub closures: Vec<ClosureEdge>,
+    /// Its largest loop closure with both estimators around it.
+    #[serde(skip)]
+    pub largest_closure: Option<ClosureView>,
+    /// The slider's frames of the pose graph ...
+    #[serde(skip)]
+    pub graph_frames: Vec<GraphFrame>,
+    /// ... and of grid FastSLAM, at the same steps.
+    #[serde(skip)]
+    pub particle_frames: Vec<FilterFrame>,
 }
 
 impl LaserComparison {
@@ -165,6 +213,7 @@ pub fn compare_laser(
             time_s,
             time_per_scan_s: time_s / scans as f64,
             trajectory,
+            step_time_s: Vec::new(),
         })
     };
     let start = Instant::now();
@@ -173,15 +222,55 @@ pub fn compare_laser(
     let odometry_relations = relations
         .map(|r| relations_score(&times, &odometry, r))
         .transpose()?;
-    let grid = run_grid_fastslam(stream, config.grid, relations, |_, _| {})?;
-    let graph = run_laser_pose_graph(stream, config.graph, relations, |_, _| {})?;
+
+    let mut graph_record = GraphRecorder::new(stream.steps.len());
+    let mut online = Vec::new();
+    let graph_started = Instant::now();
+    let graph = run_laser_pose_graph(stream, config.graph, relations, |k, g| {
+        graph_record.on_step(k, g, graph_started);
+        if k + 1 == stream.steps.len() {
+            online = g.estimate().trajectory;
+        }
+    })?;
+    if let Some(e) = graph_record.error() {
+        return Err(EvalError::Config(format!(
+            "{source}: the pose graph's state could not be recorded: {e}"
+        )));
+    }
+    let graph_s = (graph.time_s - graph_record.recording_s).max(0.0);
     let back_end = graph.graph.times();
-    let front_end_s =
-        (graph.time_s - back_end.isam2_s - back_end.search_s - back_end.batch_s).max(0.0);
+    let front_end_s = (graph_s - back_end.isam2_s - back_end.search_s - back_end.batch_s).max(0.0);
     let graph_map = graph.graph.render_map().map_err(|e| EvalError::Plot {
         figure: format!("{}-map", LaserEstimator::PoseGraph),
         message: e.to_string(),
     })?;
+    let online_relations = relations
+        .map(|r| relations_score(&times, &online, r))
+        .transpose()?;
+
+    let closure_step = graph_record.closure.as_ref().map(|c| c.step);
+    let mut grid_record = GridRecorder::new(stream.steps.len(), closure_step);
+    let grid_started = Instant::now();
+    let grid = run_grid_fastslam(stream, config.grid, relations, |k, f| {
+        grid_record.on_step(k, f, grid_started)
+    })?;
+    let grid_s = (grid.time_s - grid_record.recording_s).max(0.0);
+    let mut largest_closure = graph_record.closure;
+    if let Some(view) = &mut largest_closure {
+        view.particles = grid_record.around_closure;
+    }
+    let closures = graph
+        .graph
+        .closures()
+        .iter()
+        .map(|c| ClosureEdge {
+            anchor: c.anchor,
+            node: c.node,
+            weight: c.weight,
+            retracted: c.retracted,
+        })
+        .collect();
+
     let entries = vec![
         entry(
             LaserEstimator::Odometry,
@@ -199,17 +288,25 @@ pub fn compare_laser(
             estimator: LaserEstimator::GridFastSlam,
             relations: grid.relations,
             ate: grid.ate,
-            time_s: grid.time_s,
-            time_per_scan_s: grid.time_s / scans as f64,
+            time_s: grid_s,
+            time_per_scan_s: grid_s / scans as f64,
             trajectory: grid.estimate.trajectory,
+            step_time_s: grid_record.step_time_s,
         },
+        entry(
+            LaserEstimator::PoseGraphOnline,
+            online_relations,
+            online,
+            (graph_s - back_end.batch_s).max(0.0),
+        )?,
         LaserEntry {
             estimator: LaserEstimator::PoseGraph,
             relations: graph.relations,
             ate: graph.ate,
-            time_s: graph.time_s,
-            time_per_scan_s: graph.time_s / scans as f64,
+            time_s: graph_s,
+            time_per_scan_s: graph_s / scans as f64,
             trajectory: graph.estimate.trajectory,
+            step_time_s: graph_record.step_time_s,
         },
     ];
     Ok(LaserComparison {
@@ -222,5 +319,12 @@ pub fn compare_laser(
         pose_times: times,
         grid_map: grid.filter.best().map(|p| p.map.clone()),
         graph_map: Some(graph_map),
+        graph_counts: graph.graph.counts(),
+        graph_times: back_end,
+        graph_nodes: graph.graph.node_poses(),
+        closures,
+        largest_closure,
+        graph_frames: graph_record.frames,
+        particle_frames: grid_record.frames,
     })
 }

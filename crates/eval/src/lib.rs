@@ -87,7 +87,10 @@ mod error;
 pub mod estimators;
 pub mod grid_slam;
 pub mod laser_compare;
+#[cfg(feature = "figures")]
+pub mod laser_plots;
 pub mod laser_slam;
+pub mod laser_views;
 pub mod loop_closure;
 pub mod map;
 pub mod nees;

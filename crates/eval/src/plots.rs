@@ -10,7 +10,7 @@ use crate::bitmap::BitmapCanvas;
 use crate::estimators::EstimatorKind;
 use crate::results::{ComparisonResult, OnlineState, ParticleFrame, RunRecord};
 use diptych_geometry::Se2;
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::{Matrix2, Matrix3, Vector2};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
@@ -56,9 +56,9 @@ pub fn estimator_hex(kind: EstimatorKind) -> String {
     format!("#{r:02x}{g:02x}{b:02x}")
 }
 
-type DrawResult = Result<(), String>;
+pub(crate) type DrawResult = Result<(), String>;
 
-fn text(e: impl std::fmt::Display) -> String {
+pub(crate) fn text(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
@@ -93,6 +93,7 @@ macro_rules! render {
         }
     }};
 }
+pub(crate) use render;
 
 /// An 8-bit RGB image as a PNG file.
 pub fn encode_png(pixels: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
@@ -180,7 +181,11 @@ fn run0(result: &ComparisonResult) -> impl Iterator<Item = &RunRecord> {
 
 /// x and y ranges holding `points`, padded, with equal metres per pixel on
 /// a `width x height` plot.
-fn equal_ranges(points: &[Vector2<f64>], width: f64, height: f64) -> (Range<f64>, Range<f64>) {
+pub(crate) fn equal_ranges(
+    points: &[Vector2<f64>],
+    width: f64,
+    height: f64,
+) -> (Range<f64>, Range<f64>) {
     let finite = points.iter().filter(|p| p.iter().all(|v| v.is_finite()));
     let (mut lo, mut hi) = (
         Vector2::repeat(f64::INFINITY),
@@ -324,7 +329,7 @@ fn time_range(result: &ComparisonResult) -> Range<f64> {
     0.0..elapsed(result, result.pose_times.len().saturating_sub(1)).max(1e-9)
 }
 
-fn positive_range(values: impl Iterator<Item = f64>) -> Range<f64> {
+pub(crate) fn positive_range(values: impl Iterator<Item = f64>) -> Range<f64> {
     let (lo, hi) = values
         .filter(|v| *v > 0.0 && v.is_finite())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
@@ -506,9 +511,16 @@ const CHI2_2_95: f64 = 5.991_464_547_107_979;
 /// of the right-tangent covariance is in the body frame, so it is rotated
 /// into the world by the heading of `mean`.
 pub fn position_ellipse(state: &OnlineState, points: usize) -> Option<Vec<Vector2<f64>>> {
-    let c = state.covariance?;
+    ellipse_points(&state.mean, &state.covariance?, points)
+}
+
+/// Points of the 95% ellipse of the position of a pose `mean` with
+/// covariance `c` over its right tangent `[x, y, theta]` (see
+/// [`position_ellipse`]); `None` for a covariance that is not positive
+/// semi-definite.
+pub fn ellipse_points(mean: &Se2, c: &Matrix3<f64>, points: usize) -> Option<Vec<Vector2<f64>>> {
     let block = Matrix2::new(c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]);
-    let rotation = state.mean.rotation.0.to_rotation_matrix().into_inner();
+    let rotation = mean.rotation.0.to_rotation_matrix().into_inner();
     let world = rotation * block * rotation.transpose();
     let eigen = nalgebra::SymmetricEigen::new(world);
     if eigen.eigenvalues.iter().any(|v| !v.is_finite() || *v < 0.0) {
@@ -520,7 +532,7 @@ pub fn position_ellipse(state: &OnlineState, points: usize) -> Option<Vec<Vector
         (0..=points)
             .map(|i| {
                 let a = i as f64 * std::f64::consts::TAU / points as f64;
-                state.mean.translation + axes * Vector2::new(a.cos(), a.sin())
+                mean.translation + axes * Vector2::new(a.cos(), a.sin())
             })
             .collect(),
     )

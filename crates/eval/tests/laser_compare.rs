@@ -54,9 +54,10 @@ fn the_pose_graph_beats_scan_matching_beats_odometry_and_the_report_is_whole() {
     let odometry = error(LaserEstimator::Odometry);
     let scan_matching = error(LaserEstimator::ScanMatching);
     let grid = error(LaserEstimator::GridFastSlam);
+    let online = error(LaserEstimator::PoseGraphOnline);
     let graph = error(LaserEstimator::PoseGraph);
     let all = format!(
-        "odometry {odometry} m, scan matching {scan_matching} m, grid FastSLAM {grid} m, pose graph {graph} m"
+        "odometry {odometry} m, scan matching {scan_matching} m, grid FastSLAM {grid} m, pose graph online {online} m, pose graph {graph} m"
     );
     // The bounds of the pose graph's and grid FastSLAM's own tests on this
     // drive.
@@ -65,6 +66,39 @@ fn the_pose_graph_beats_scan_matching_beats_odometry_and_the_report_is_whole() {
     assert!(scan_matching < odometry, "{all}");
     assert!(grid < 0.15, "{all}");
     assert!(grid < 0.5 * odometry, "{all}");
+    // iSAM2 follows the closures online (the relinearisations after each).
+    assert!(online < 0.5 * scan_matching, "{all}");
+
+    // What the report draws beyond the trajectories.
+    let closure = result.largest_closure.as_ref().expect("a loop closure");
+    assert!(closure.correction_m > 0.0);
+    assert_eq!(
+        closure.graph_after.len(),
+        result.graph_nodes.len().min(closure.graph_after.len())
+    );
+    assert!(
+        closure.belief_before.covariance.is_some() && closure.belief_after.covariance.is_some()
+    );
+    let around = closure
+        .particles
+        .as_ref()
+        .expect("particles around the closure");
+    assert!(around[0].step < closure.step && around[1].step >= closure.step);
+    for side in around {
+        assert_eq!(side.paths.len(), result.config.grid.particles);
+    }
+    assert!(!result.closures.is_empty());
+    assert_eq!(result.graph_frames.len(), result.particle_frames.len());
+    assert!(result.graph_frames.len() >= 2);
+    for (g, f) in result.graph_frames.iter().zip(&result.particle_frames) {
+        assert_eq!(g.step, f.step);
+        assert_eq!(f.particles.len(), result.config.grid.particles);
+    }
+    for estimator in [LaserEstimator::GridFastSlam, LaserEstimator::PoseGraph] {
+        let times = &result.entry(estimator).expect("entry").step_time_s;
+        assert_eq!(times.len(), stream.steps.len(), "{estimator}");
+        assert!(times.iter().all(|t| *t >= 0.0));
+    }
 
     let dir = std::env::temp_dir().join(format!("diptych-laser-report-{}", std::process::id()));
     write_laser_report(&result, &stream, &dir).expect("writes");
@@ -75,6 +109,15 @@ fn the_pose_graph_beats_scan_matching_beats_odometry_and_the_report_is_whole() {
     files.push("truth.tum".into());
     for map in ["grid-fastslam-map", "pose-graph-map"] {
         files.extend(["pgm", "yaml", "png"].map(|ext| format!("{map}.{ext}")));
+    }
+    for figure in [
+        "trajectories",
+        "pose_graph",
+        "loop_closure",
+        "relations",
+        "time_per_scan",
+    ] {
+        files.extend(["svg", "png"].map(|ext| format!("{figure}.{ext}")));
     }
     for file in &files {
         let len = std::fs::metadata(dir.join(file)).map_or(0, |m| m.len());
@@ -89,7 +132,7 @@ fn the_pose_graph_beats_scan_matching_beats_odometry_and_the_report_is_whole() {
     assert_eq!(written, files);
     let html = std::fs::read_to_string(dir.join("report.html")).expect("reads");
     assert_eq!(html.matches("<img src=\"data:image/png;base64,").count(), 2);
-    assert!(!html.contains("http://") && !html.contains("https://"));
+    assert!(!html.contains("src=\"http") && !html.contains("href=\"http"));
     for e in LaserEstimator::ALL {
         assert!(html.contains(&format!("<td>{e}</td>")), "{e}");
     }

@@ -52,6 +52,10 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
+/// The closed node's movement below which the relinearisations after a
+/// closure stop, m (see [`LaserPoseGraphConfig::closure_iterations`]).
+pub const CLOSURE_SETTLED_M: f64 = 1e-3;
+
 /// How the graph is solved.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Backend {
@@ -86,6 +90,16 @@ pub struct LaserPoseGraphConfig {
     pub kernel: RobustKernel,
     /// iSAM2's settings ([`Backend::Isam2`]).
     pub isam2: Isam2Params,
+    /// After an iSAM2 update that added closures, at most this many
+    /// relinearisations of the whole graph (Gauss-Newton iterations, each
+    /// weighing the closures anew at the estimate it starts from), stopped
+    /// once the closed node moves less than [`CLOSURE_SETTLED_M`]. One
+    /// update alone weighs a new closure at the estimate before it, where
+    /// the drift it corrects is a large error, and barely moves the graph
+    /// (see `retract_weight`); the iterations let the online estimate (and
+    /// the windows of later searches) follow the closure as the final
+    /// batch solve does. 0: none.
+    pub closure_iterations: usize,
     /// Finished submaps searched per node, those whose centre is nearest
     /// the node's predicted position first.
     pub max_candidates: usize,
@@ -132,6 +146,7 @@ impl Default for LaserPoseGraphConfig {
             backend: Backend::Isam2,
             kernel: RobustKernel::Dcs(1.0),
             isam2: Isam2Params::default(),
+            closure_iterations: 10,
             max_candidates: 2,
             min_separation: 20,
             closure_every: 1,
@@ -208,6 +223,20 @@ pub struct Closure {
     /// Whether it was retracted (its weight fell below
     /// [`LaserPoseGraphConfig::retract_weight`]): no longer a factor.
     pub retracted: bool,
+    /// The back end's belief of the node just before the closure was
+    /// added (for a searched closure, the belief the search window came
+    /// from).
+    pub prior: NodeBelief,
+}
+
+/// The back end's estimate of a node at one moment of the run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeBelief {
+    /// The node's pose, `world_from_body`.
+    pub pose: Se2,
+    /// iSAM2's marginal covariance of the pose, in its right tangent
+    /// `[x, y, theta]` (m, rad); `None` with [`Backend::Batch`].
+    pub covariance: Option<Matrix3<f64>>,
 }
 
 /// Counts of a run so far.
@@ -345,10 +374,39 @@ impl LaserPoseGraph {
     /// after [`LaserPoseGraph::finish`], iSAM2's before it, the chained
     /// local constraints for [`Backend::Batch`] before it.
     pub fn node_poses(&self) -> Vec<Se2> {
-        (0..self.nodes.len()).map(|i| self.node_pose(i)).collect()
+        (0..self.nodes.len()).map(|i| self.pose_of(i)).collect()
     }
 
-    fn node_pose(&self, i: usize) -> Se2 {
+    /// The current estimate of node `i`'s pose (see
+    /// [`LaserPoseGraph::node_poses`]), `None` for an unknown node.
+    pub fn node_pose(&self, i: usize) -> Option<Se2> {
+        (i < self.nodes.len()).then(|| self.pose_of(i))
+    }
+
+    /// iSAM2's marginal covariance of node `i` at its current estimate, in
+    /// the right tangent `[x, y, theta]` of the pose (m, rad): `None` with
+    /// [`Backend::Batch`]. After [`LaserPoseGraph::finish`] it is still
+    /// iSAM2's (of the online graph, without the retracted closures), not
+    /// the batch solution's. Node 0 is held fixed: its covariance is
+    /// zero. Errors: an unknown node.
+    pub fn marginal_covariance(&self, i: usize) -> Result<Option<Matrix3<f64>>, String> {
+        if i >= self.nodes.len() {
+            return Err(format!("no node {i}"));
+        }
+        if i == 0 {
+            return Ok(self.isam.as_ref().map(|_| Matrix3::zeros()));
+        }
+        self.isam
+            .as_ref()
+            .map(|isam| {
+                isam.marginal_covariance_at_estimate(X(i as u64))
+                    .map(|c| Matrix3::from_fn(|r, k| c[(r, k)]))
+                    .map_err(|e| e.to_string())
+            })
+            .transpose()
+    }
+
+    fn pose_of(&self, i: usize) -> Se2 {
         match (&self.isam, self.solved) {
             (Some(isam), false) => isam
                 .estimate_of::<Se2, 3>(X(i as u64))
@@ -409,6 +467,10 @@ impl LaserPoseGraph {
         if anchor >= self.nodes.len() || node >= self.nodes.len() || anchor == node {
             return Err(format!("no closure between nodes {anchor} and {node}"));
         }
+        let prior = NodeBelief {
+            pose: self.pose_of(node),
+            covariance: self.marginal_covariance(node)?,
+        };
         self.add_closures(vec![Closure {
             node,
             anchor,
@@ -417,6 +479,7 @@ impl LaserPoseGraph {
             weight: 1.0,
             absorbed: false,
             retracted: false,
+            prior,
         }])?;
         Ok(())
     }
@@ -583,6 +646,20 @@ impl LaserPoseGraph {
                 let result = isam
                     .update(factors, &Values::new(), &[])
                     .map_err(|e| e.to_string())?;
+                let node = X(found.first().map_or(0, |c| c.node) as u64);
+                let mut previous = isam.estimate_of::<Se2, 3>(node);
+                for _ in 0..self.config.closure_iterations {
+                    isam.relinearize_all().map_err(|e| e.to_string())?;
+                    let now = isam.estimate_of::<Se2, 3>(node);
+                    let moved = match (previous, now) {
+                        (Some(a), Some(b)) => (a.translation - b.translation).norm(),
+                        _ => 0.0,
+                    };
+                    previous = now;
+                    if moved < CLOSURE_SETTLED_M {
+                        break;
+                    }
+                }
                 self.times.isam2_s += start.elapsed().as_secs_f64();
                 result.new_factor_indices.into_iter().map(Some).collect()
             }
@@ -609,7 +686,7 @@ impl LaserPoseGraph {
     ) -> Result<f64, String> {
         let index = self.poses.len();
         let guess = match from_previous {
-            Some(c) => self.node_pose(index - 1).compose(&c.measured),
+            Some(c) => self.pose_of(index - 1).compose(&c.measured),
             None => local_pose,
         };
         let chained = match from_previous {
@@ -659,14 +736,14 @@ impl LaserPoseGraph {
         let Some(local) = &self.local else {
             return Ok(0.0);
         };
-        let pose = self.node_pose(n);
+        let pose = self.pose_of(n);
         let mut candidates: Vec<(f64, usize, Se2)> = local
             .submaps()
             .iter()
             .enumerate()
             .filter(|(_, s)| s.finished && s.nodes.end + self.config.min_separation <= n)
             .filter_map(|(k, s)| {
-                let anchor = self.node_pose(s.anchor);
+                let anchor = self.pose_of(s.anchor);
                 let initial = s.anchor_pose.compose(&anchor.between(&pose));
                 let b = s.grid.known_box()?;
                 let res = s.grid.resolution();
@@ -685,18 +762,13 @@ impl LaserPoseGraph {
             return Ok(0.0);
         }
         let mut seconds = 0.0;
-        let covariance = match &self.isam {
-            Some(isam) => {
-                let start = Instant::now();
-                let c = isam
-                    .marginal_covariance_at_estimate(X(n as u64))
-                    .map_err(|e| e.to_string())?;
-                seconds += start.elapsed().as_secs_f64();
-                self.times.isam2_s += seconds;
-                Some(Matrix3::from_fn(|i, j| c[(i, j)]))
-            }
-            None => None,
-        };
+        let start = Instant::now();
+        let covariance = self.marginal_covariance(n)?;
+        if self.isam.is_some() {
+            seconds += start.elapsed().as_secs_f64();
+            self.times.isam2_s += seconds;
+        }
+        let prior = NodeBelief { pose, covariance };
         let window = self.config.closure.window(covariance.as_ref());
         let start = Instant::now();
         let mut found = Vec::new();
@@ -723,6 +795,7 @@ impl LaserPoseGraph {
                     weight: 1.0,
                     absorbed: false,
                     retracted: false,
+                    prior,
                 }),
                 _ => self.counts.closures_rejected += 1,
             }

@@ -86,6 +86,7 @@ fn config(args: &LaserslamArgs) -> LaserPoseGraphConfig {
         },
         closure_every: args.closure_every,
         retract_weight: args.retract_weight,
+        closure_iterations: args.closure_iterations,
         ..LaserPoseGraphConfig::default()
     }
 }

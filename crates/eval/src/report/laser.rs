@@ -3,12 +3,18 @@
 //! truth (a simulated world), the best particle's map and the pose graph's
 //! map (`grid-fastslam-map` and `pose-graph-map`: `.pgm` and `.yaml` for ROS
 //! `map_server`, `.png`), and a self-contained `report.html` (the table and
-//! the two maps side by side, embedded as PNG). Written whole or not at all,
-//! as the landmark comparison's report is.
+//! the two maps side by side, embedded as PNG). With the cargo feature
+//! `figures` also the figures of [`crate::laser_plots`] (`.svg` and `.png`,
+//! inline in the page) and the step slider: the pose graph's nodes as
+//! iSAM2 estimated them at the step with the newest node's 95% marginal
+//! ellipse, beside grid FastSLAM's particles and best particle's path.
+//! Written whole or not at all, as the landmark comparison's report is.
 //!
-//! Opened with `?selftest=1`, the page checks that both maps decoded and
-//! the table has a row per estimator, and writes `data-selftest="pass"` (or
-//! `"fail: <why>"`) on `<body>`: what the browser check reads.
+//! Opened with `?selftest=1`, the page checks that both maps decoded, the
+//! table has a row per estimator and (with the figures) that every figure
+//! is there and the slider redraws (see the landmark report), and writes
+//! `data-selftest="pass"` (or `"fail: <why>"`) on `<body>`: what the
+//! browser check reads.
 
 use super::page::{data_uri, escape, page, table};
 use super::table::fixed_width;
@@ -27,6 +33,8 @@ type Files = Vec<(String, Vec<u8>)>;
 const SELFTEST: &str = r#"<script>
 window.addEventListener('load', function () {
   if (new URLSearchParams(window.location.search).get('selftest') !== '1') { return; }
+  var earlier = document.body.getAttribute('data-selftest') || '';
+  if (earlier.indexOf('fail') === 0) { return; }
   var verdict;
   try {
     var maps = Array.prototype.slice.call(document.querySelectorAll('.panels img'));
@@ -36,6 +44,9 @@ window.addEventListener('load', function () {
     });
     var rows = document.querySelectorAll('tbody tr').length;
     if (rows !== ESTIMATORS) { throw new Error(rows + ' table rows'); }
+    var figures = document.querySelectorAll('figure.plot svg').length;
+    if (figures !== FIGURES) { throw new Error(figures + ' figures of FIGURES'); }
+    if (SLIDER && earlier !== 'pass') { throw new Error('the slider did not test itself: ' + earlier); }
     verdict = 'pass';
   } catch (e) {
     verdict = 'fail: ' + e.message;
@@ -209,9 +220,10 @@ pub fn write_laser_report(
             escape(caption)
         ));
     }
+    let figures = figure_section(result, stream, &mut files)?;
     let rows = result.rows();
     let body = format!(
-        "<p>{}</p>\n{}<p>Relations errors: mean ± sample standard deviation over the relations; ATE: RMSE after a rigid alignment, where the world gives true poses. Scan matching shares its run with the pose graph: its time is the graph's less the back end's.</p>\n<h2>Maps</h2>\n<div class=\"panels\">\n{panels}</div>\n{}",
+        "<p>{}</p>\n{}<p>Relations errors: mean ± sample standard deviation over the relations; ATE: RMSE after a rigid alignment, where the world gives true poses. Scan matching shares its run with the pose graph: its time is the graph's less the back end's; the pose graph's online estimate is iSAM2's after the last step, before the final batch solve.</p>\n<h2>Maps</h2>\n<div class=\"panels\">\n{panels}</div>\n{}{}",
         escape(
             result
                 .summary_table()
@@ -220,7 +232,11 @@ pub fn write_laser_report(
                 .unwrap_or(&result.source)
         ),
         table(&rows[0], &rows[1..]),
-        SELFTEST.replace("ESTIMATORS", &result.entries.len().to_string()),
+        figures.html,
+        SELFTEST
+            .replace("ESTIMATORS", &result.entries.len().to_string())
+            .replace("FIGURES", &figures.count.to_string())
+            .replace("SLIDER", if figures.slider { "true" } else { "false" }),
     );
     let title = format!("diptych laser comparison: {}", result.source);
     files.push((
@@ -228,4 +244,98 @@ pub fn write_laser_report(
         page(&title, "data-selftest=\"pending\"", &body).into_bytes(),
     ));
     write_directory(dir, &files)
+}
+
+/// The figures' and the slider's part of the page.
+struct FigureSection {
+    html: String,
+    count: usize,
+    slider: bool,
+}
+
+/// The figures (their files added to `files`) and the slider.
+#[cfg(feature = "figures")]
+fn figure_section(
+    result: &LaserComparison,
+    stream: &Stream,
+    files: &mut Files,
+) -> Result<FigureSection, EvalError> {
+    let figures = crate::laser_plots::laser_figures(result, stream)?;
+    let mut html = super::slider::slider_html(&slider_data(result, stream))?;
+    html.push_str("<h2>Figures</h2>\n");
+    for f in &figures {
+        files.push((format!("{}.svg", f.name), f.svg.clone().into_bytes()));
+        files.push((format!("{}.png", f.name), f.png.clone()));
+        let svg = f.svg.find("<svg").map_or(&f.svg[..], |i| &f.svg[i..]);
+        html.push_str(&format!(
+            "<figure class=\"plot\" id=\"fig-{}\">{svg}<figcaption>{}</figcaption></figure>\n",
+            f.name,
+            escape(&f.caption)
+        ));
+    }
+    Ok(FigureSection {
+        html,
+        count: figures.len(),
+        slider: true,
+    })
+}
+
+/// Without the figures: nothing.
+#[cfg(not(feature = "figures"))]
+fn figure_section(
+    _: &LaserComparison,
+    _: &Stream,
+    _: &mut Files,
+) -> Result<FigureSection, EvalError> {
+    Ok(FigureSection {
+        html: String::new(),
+        count: 0,
+        slider: false,
+    })
+}
+
+/// The slider's frames: the pose graph's and grid FastSLAM's recorded
+/// frames, which are at the same steps.
+#[cfg(feature = "figures")]
+fn slider_data(result: &LaserComparison, stream: &Stream) -> super::slider::SliderData {
+    use super::slider::{Frame, SliderData, point, pose, round};
+    use crate::laser_plots::laser_hex;
+    use crate::plots::ellipse_points;
+    let frames = result
+        .graph_frames
+        .iter()
+        .zip(&result.particle_frames)
+        .map(|(g, f)| {
+            let k = g.step + 1;
+            Frame {
+                step: k,
+                time: round(result.pose_times.get(k).copied().unwrap_or(k as f64)),
+                truth: stream
+                    .truth
+                    .as_ref()
+                    .and_then(|t| t.poses.get(k).copied().flatten())
+                    .map(|p| pose(&p)),
+                gaussian: g.newest.map(|b| pose(&b.pose)),
+                ellipse: g
+                    .newest
+                    .and_then(|b| ellipse_points(&b.pose, &b.covariance?, 36))
+                    .map(|e| e.iter().map(point).collect()),
+                particles: f.particles.iter().map(|p| point(&p.translation)).collect(),
+                left_path: g.path.iter().map(point).collect(),
+                right_path: f.best_path.iter().map(point).collect(),
+            }
+        })
+        .collect();
+    SliderData {
+        left_name: LaserEstimator::PoseGraphOnline.to_string(),
+        left_color: laser_hex(LaserEstimator::PoseGraphOnline),
+        right_name: LaserEstimator::GridFastSlam.to_string(),
+        right_color: laser_hex(LaserEstimator::GridFastSlam),
+        left_caption:
+            "the nodes as iSAM2 estimates them at the step, the newest node's 95% marginal ellipse"
+                .into(),
+        right_caption: "the particles and the best particle's path".into(),
+        landmarks: Vec::new(),
+        frames,
+    }
 }

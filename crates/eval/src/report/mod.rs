@@ -21,6 +21,8 @@
 mod html;
 mod laser;
 mod page;
+#[cfg(feature = "figures")]
+mod slider;
 mod table;
 
 use crate::EvalError;

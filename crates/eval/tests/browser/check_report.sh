@@ -3,8 +3,9 @@
 # loop and the laser comparison's report of the simulated room, opens each
 # in headless Chromium with ?selftest=1 (the landmark page moves its own
 # step slider and records on <body data-selftest> whether the drawing
-# changed; the laser page checks that both maps decoded), and fails unless
-# both self-tests passed and the console logged no error.
+# changed; the laser page checks that both maps decoded, its figures are
+# there and its own slider redraws), and fails unless both self-tests
+# passed and the console logged no error.
 #
 # Usage: crates/eval/tests/browser/check_report.sh   (from anywhere)
 # Needs: cargo, and `chromium` (or $CHROMIUM) on the PATH.
