@@ -354,6 +354,10 @@ pub struct CompareArgs {
     /// without it).
     #[arg(long)]
     pub relations: Option<PathBuf>,
+    /// On a laser log: the pose graph searches for loop closures at every
+    /// this-many-th node (as `laserslam --closure-every`).
+    #[arg(long, default_value_t = 1)]
+    pub closure_every: usize,
     /// Print the metrics as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,

@@ -12,6 +12,7 @@ use diptych_datasets::relations::read_relations_file;
 use diptych_eval::{CompareConfig, EstimatorKind, Progress, StreamSource, compare};
 use diptych_eval::{LaserCompareConfig, compare_laser, write_laser_report};
 use diptych_fastslam::GridFastSlamConfig;
+use diptych_laser_graph::LaserPoseGraphConfig;
 use indicatif::MultiProgress;
 
 /// The source: a simulated world by name (re-simulated per run), anything
@@ -80,6 +81,11 @@ pub fn run(args: &CompareArgs) -> Result<(), CliError> {
             "--relations scores a laser log; this input is not one",
         ));
     }
+    if args.closure_every != 1 {
+        return Err(CliError::msg(
+            "--closure-every sets the laser pose graph; this input is not a laser log",
+        ));
+    }
     let source = source(args)?;
     let config = config(args, &source)?;
     let progress = if args.quiet {
@@ -132,8 +138,14 @@ fn run_laser(args: &CompareArgs) -> Result<(), CliError> {
             seed: args.seed,
             ..defaults.grid
         },
-        ..defaults
+        graph: LaserPoseGraphConfig {
+            closure_every: args.closure_every,
+            ..defaults.graph
+        },
     };
+    if let Some(problem) = config.graph.problem() {
+        return Err(CliError::msg(problem));
+    }
     if !args.quiet {
         eprintln!(
             "compare: {name} ({} steps): odometry, scan matching, grid FastSLAM ({} particles), pose graph",
@@ -185,6 +197,7 @@ pub fn demo(args: &DemoArgs) -> Result<(), CliError> {
         sequential: false,
         report: Some(args.report.clone()),
         relations: None,
+        closure_every: 1,
         json: false,
         quiet: args.quiet,
     };
