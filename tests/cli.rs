@@ -944,7 +944,13 @@ fn compare_on_a_laser_world_runs_every_laser_estimator_and_writes_its_report() {
         .collect();
     assert_eq!(
         names,
-        ["odometry", "scan-matching", "grid-fastslam", "pose-graph"]
+        [
+            "odometry",
+            "scan-matching",
+            "grid-fastslam",
+            "pose-graph-online",
+            "pose-graph"
+        ]
     );
     let error = |k: usize| {
         entries[k]["relations"]["abs_translation_m"]["mean"]
@@ -956,12 +962,19 @@ fn compare_on_a_laser_world_runs_every_laser_estimator_and_writes_its_report() {
         assert!(entry["ate"]["rmse"].is_number(), "{entry}");
         assert!(entry["time_per_scan_s"].is_number(), "{entry}");
     }
-    assert!(error(3) < 0.1 && error(3) < error(0), "{v}");
+    assert!(error(4) < 0.1 && error(4) < error(0), "{v}");
+    assert!(
+        v["graph_counts"]["closures_accepted"].as_u64() > Some(0),
+        "{v}"
+    );
     for file in [
         "metrics.json",
         "metrics.csv",
         "report.html",
         "pose-graph.tum",
+        "pose-graph-online.tum",
+        "pose_graph.svg",
+        "loop_closure.png",
         "truth.tum",
         "grid-fastslam-map.png",
         "pose-graph-map.pgm",
@@ -978,6 +991,12 @@ fn compare_refuses_landmark_options_on_a_laser_log_and_relations_on_a_landmark_s
     let out = diptych(&["compare", "sim:loop", "--relations", "r.txt", "--quiet"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not one"));
+    let out = diptych(&["compare", "sim:loop", "--closure-every", "5", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a laser log"));
+    let out = diptych(&["compare", "sim:room", "--closure-every", "0", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("closure_every"));
     let out = diptych(&["compare", "sim:nowhere", "--quiet"]);
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
