@@ -21,6 +21,7 @@ use crate::grid_slam::{laser_run_ate, run_grid_fastslam};
 use crate::laser_slam::run_laser_pose_graph;
 use crate::laser_views::{ClosureView, FilterFrame, GraphFrame, GraphRecorder, GridRecorder};
 use crate::relations::{RelationsScore, relations_score};
+use crate::resources::{PeakMeter, peak_memory_bytes};
 use crate::results::TrajectoryScore;
 use crate::scoring::pose_times;
 use diptych_core::{OnlineEstimator, Stream};
@@ -107,6 +108,11 @@ pub struct LaserEntry {
     pub time_s: f64,
     /// `time_s` over the scans of the stream, s.
     pub time_per_scan_s: f64,
+    /// The rise of the process's peak resident memory over its run above
+    /// the resident size at its start, bytes ([`PeakMeter`]; `None` where
+    /// it cannot be read, and for the estimators that share another's
+    /// run: scan matching and the online estimate share the pose graph's).
+    pub memory_bytes: Option<u64>,
     /// The trajectory (see the module documentation for its frame).
     #[serde(skip)]
     pub trajectory: Vec<Se2>,
@@ -154,6 +160,9 @@ pub struct LaserComparison {
     /// The pose graph's map: every node's scan at its final pose.
     #[serde(skip)]
     pub graph_map: Option<OccupancyGrid>,
+    /// The process's peak resident memory at the end of the comparison,
+    /// bytes (`None` where it cannot be read).
+    pub peak_memory_bytes: Option<u64>,
     /// The pose graph's counts (nodes, submaps, searches, closures).
     pub graph_counts: LaserGraphCounts,
     /// The pose graph's back-end times.
@@ -212,6 +221,7 @@ pub fn compare_laser(
             ate: laser_run_ate(stream, &trajectory)?,
             time_s,
             time_per_scan_s: time_s / scans as f64,
+            memory_bytes: None,
             trajectory,
             step_time_s: Vec::new(),
         })
@@ -223,6 +233,7 @@ pub fn compare_laser(
         .map(|r| relations_score(&times, &odometry, r))
         .transpose()?;
 
+    let meter = PeakMeter::start();
     let mut graph_record = GraphRecorder::new(stream.steps.len());
     let mut online = Vec::new();
     let graph_started = Instant::now();
@@ -237,6 +248,7 @@ pub fn compare_laser(
             "{source}: the pose graph's state could not be recorded: {e}"
         )));
     }
+    let graph_memory = meter.and_then(|m| m.peak_rise());
     let graph_s = (graph.time_s - graph_record.recording_s).max(0.0);
     let back_end = graph.graph.times();
     let front_end_s = (graph_s - back_end.isam2_s - back_end.search_s - back_end.batch_s).max(0.0);
@@ -249,11 +261,13 @@ pub fn compare_laser(
         .transpose()?;
 
     let closure_step = graph_record.closure.as_ref().map(|c| c.step);
+    let meter = PeakMeter::start();
     let mut grid_record = GridRecorder::new(stream.steps.len(), closure_step);
     let grid_started = Instant::now();
     let grid = run_grid_fastslam(stream, config.grid, relations, |k, f| {
         grid_record.on_step(k, f, grid_started)
     })?;
+    let grid_memory = meter.and_then(|m| m.peak_rise());
     let grid_s = (grid.time_s - grid_record.recording_s).max(0.0);
     let mut largest_closure = graph_record.closure;
     if let Some(view) = &mut largest_closure {
@@ -290,6 +304,7 @@ pub fn compare_laser(
             ate: grid.ate,
             time_s: grid_s,
             time_per_scan_s: grid_s / scans as f64,
+            memory_bytes: grid_memory,
             trajectory: grid.estimate.trajectory,
             step_time_s: grid_record.step_time_s,
         },
@@ -305,6 +320,7 @@ pub fn compare_laser(
             ate: graph.ate,
             time_s: graph_s,
             time_per_scan_s: graph_s / scans as f64,
+            memory_bytes: graph_memory,
             trajectory: graph.estimate.trajectory,
             step_time_s: graph_record.step_time_s,
         },
@@ -319,6 +335,7 @@ pub fn compare_laser(
         pose_times: times,
         grid_map: grid.filter.best().map(|p| p.map.clone()),
         graph_map: Some(graph_map),
+        peak_memory_bytes: peak_memory_bytes(),
         graph_counts: graph.graph.counts(),
         graph_times: back_end,
         graph_nodes: graph.graph.node_poses(),

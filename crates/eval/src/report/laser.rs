@@ -70,7 +70,7 @@ fn mean_std(r: Option<&RelationsScore>, get: fn(&RelationsScore) -> crate::MeanS
 impl LaserComparison {
     /// The rows of the table: a header, then one row per estimator
     /// (relations errors as mean ± sample std, ATE RMSE, time, time per
-    /// scan).
+    /// scan, memory of its run).
     fn rows(&self) -> Vec<Vec<String>> {
         let mut rows = vec![
             [
@@ -80,6 +80,7 @@ impl LaserComparison {
                 "ATE m",
                 "time s",
                 "ms/scan",
+                "memory MiB",
             ]
             .map(String::from)
             .to_vec(),
@@ -93,6 +94,8 @@ impl LaserComparison {
                     .map_or_else(|| "-".into(), |a| format!("{:.3}", a.rmse)),
                 format!("{:.2}", e.time_s),
                 format!("{:.2}", 1e3 * e.time_per_scan_s),
+                e.memory_bytes
+                    .map_or_else(|| "-".into(), |b| format!("{:.1}", b as f64 / 1048576.0)),
             ]);
         }
         rows
@@ -121,13 +124,13 @@ impl LaserComparison {
     /// The metrics as CSV: one row per estimator; missing values are empty.
     pub fn to_csv(&self) -> String {
         let mut out = String::from(
-            "estimator,relations,trans_mean_m,trans_std_m,rot_mean_deg,rot_std_deg,ate_rmse_m,time_s,time_per_scan_s\n",
+            "estimator,relations,trans_mean_m,trans_std_m,rot_mean_deg,rot_std_deg,ate_rmse_m,time_s,time_per_scan_s,memory_bytes\n",
         );
         let cell = |v: Option<f64>| v.map_or_else(String::new, |v| format!("{v}"));
         for e in &self.entries {
             let r = e.relations.as_ref();
             out.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{}\n",
                 e.estimator,
                 r.map_or_else(String::new, |r| r.count.to_string()),
                 cell(r.map(|r| r.abs_translation_m.mean)),
@@ -137,6 +140,7 @@ impl LaserComparison {
                 cell(e.ate.map(|a| a.rmse)),
                 e.time_s,
                 e.time_per_scan_s,
+                e.memory_bytes.map_or_else(String::new, |b| b.to_string()),
             ));
         }
         out
