@@ -336,6 +336,21 @@ impl LaserPoseGraph {
         &self.closures
     }
 
+    /// The step each node was made at, node by node: a 0-based index into
+    /// the stream's `steps` (the step whose scan the node holds). Node
+    /// `i`'s pose is pose `node_steps()[i] + 1` of
+    /// [`OnlineEstimator::estimate`]'s trajectory (pose 0 is the initial
+    /// pose), at that step's time.
+    pub fn node_steps(&self) -> Vec<usize> {
+        let mut steps = Vec::with_capacity(self.nodes.len());
+        for (pose, anchor) in self.anchors.iter().enumerate() {
+            if *anchor == Some(steps.len()) {
+                steps.push(pose - 1);
+            }
+        }
+        steps
+    }
+
     /// The front end, once started.
     pub fn local_slam(&self) -> Option<&LocalSlam> {
         self.local.as_ref()
