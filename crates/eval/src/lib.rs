@@ -31,6 +31,8 @@
 //! odometry alone, grid FastSLAM and the laser pose graph on the same
 //! stream and scores each by the relations metric and the ATE;
 //! [`write_laser_report`] writes its report directory.
+//! [`mod@closure_precision`] checks a laser pose graph's accepted loop
+//! closures against the relations where they overlap.
 //!
 //! [`sweep`]: a TOML plan of comparisons, run whole or in shards of
 //! (comparison, run) units anywhere and merged into the same files and
@@ -83,6 +85,7 @@ pub mod ate;
 #[cfg(feature = "figures")]
 pub mod bitmap;
 pub mod certification;
+pub mod closure_precision;
 mod error;
 pub mod estimators;
 pub mod grid_slam;
@@ -111,6 +114,10 @@ pub use ate::{
 };
 pub use certification::{
     Certification, CertificationError, CertifyFigures, CertifyInit, CertifyMethod, certify_graph,
+};
+pub use closure_precision::{
+    ClosureCheck, ClosurePrecision, ClosurePrecisionSettings, ClosureStatus, closure_precision,
+    graph_closure_precision,
 };
 pub use diptych_core::association::{Assignment, hungarian};
 pub use diptych_models::chi2::{self, chi2_cdf, chi2_quantile, normal_quantile};

@@ -3,14 +3,19 @@
 //! relations metric against relations from the true poses and by ATE:
 //! it closes the loop (with either back end), beats scan-matching
 //! odometry alone, and a false closure added by hand is retracted while the
-//! true ones stay.
+//! true ones stay. Every closure checked against a true relation near its
+//! two nodes has a small error; the false one, more than 1 m.
 
 mod corridor;
 
 use corridor::{corridor, loop_relations_error};
 use diptych_core::{OnlineEstimator, Stream};
-use diptych_eval::{ScoreSettings, run_laser_pose_graph, score_estimate};
-use diptych_geometry::Se2;
+use diptych_datasets::relations::Relation;
+use diptych_eval::{
+    ClosurePrecision, ClosurePrecisionSettings, ClosureStatus, ScoreSettings,
+    graph_closure_precision, pose_times, run_laser_pose_graph, score_estimate,
+};
+use diptych_geometry::{LieGroup, Se2};
 use diptych_laser::RelativeConstraint;
 use diptych_laser_graph::{Backend, ClosureOrigin, LaserPoseGraph, LaserPoseGraphConfig};
 use nalgebra::Matrix3;
@@ -21,6 +26,79 @@ fn ate(stream: &Stream, trajectory: &[Se2]) -> f64 {
         .ate
         .expect("true poses")
         .rmse
+}
+
+/// The relations a reference would hold at each closure's two places: the
+/// true relative pose between the scans `shift` steps after the anchor's
+/// and `shift` steps before the node's (0.2 s a step at 5 scans a second),
+/// the endpoints swapped for every other closure.
+fn closure_relations(stream: &Stream, graph: &LaserPoseGraph, shift: usize) -> Vec<Relation> {
+    let times = pose_times(stream);
+    let truth = stream.truth.as_ref().expect("true poses");
+    let steps = graph.node_steps();
+    let at = |k: usize| (times[k], truth.poses[k].expect("a true pose"));
+    graph
+        .closures()
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let a = at(steps[c.anchor] + 1 + shift);
+            let n = at(steps[c.node] + 1 - shift);
+            let (first, second) = if k % 2 == 0 { (a, n) } else { (n, a) };
+            Relation {
+                line: k + 1,
+                t1: first.0,
+                t2: second.0,
+                delta: first.1.between(&second.1),
+            }
+        })
+        .collect()
+}
+
+/// The closures of `graph` against [`closure_relations`] (`shift` steps
+/// from the nodes) in the final trajectory `trajectory`.
+fn check_closures(
+    stream: &Stream,
+    graph: &LaserPoseGraph,
+    trajectory: &[Se2],
+    shift: usize,
+) -> ClosurePrecision {
+    graph_closure_precision(
+        graph,
+        &pose_times(stream),
+        trajectory,
+        &closure_relations(stream, graph, shift),
+        &ClosurePrecisionSettings::default(),
+    )
+    .expect("checks")
+}
+
+/// Asserts that every closure of `graph` but the manual ones is correct
+/// against relations at its node scans, and within 0.5 m against relations
+/// two steps (0.4 s) away, carried there by the trajectory (whose motion
+/// between nodes is the simulated odometry, three times noisier than
+/// declared: errors of up to 0.1 m and 3 deg over one or two steps were
+/// seen).
+fn assert_true_closures_are_precise(stream: &Stream, graph: &LaserPoseGraph, trajectory: &[Se2]) {
+    for shift in [0, 2] {
+        let p = check_closures(stream, graph, trajectory, shift);
+        assert_eq!((p.evaluated, p.not_overlapping), (p.closures, 0), "{p:?}");
+        let searched: Vec<_> = p.checks.iter().filter(|c| !c.manual).collect();
+        assert!(searched.len() >= 3, "{p:?}");
+        let limit = if shift == 0 { 0.2 } else { 0.5 };
+        assert!(
+            searched.iter().all(|c| c.translation_m < limit),
+            "shift {shift}: {p:?}"
+        );
+        if shift == 0 {
+            assert!(
+                searched
+                    .iter()
+                    .all(|c| c.anchor_gap_s + c.node_gap_s == 0.0 && c.rotation_deg < 2.0),
+                "{p:?}"
+            );
+        }
+    }
 }
 
 #[test]
@@ -66,6 +144,18 @@ fn the_pose_graph_closes_the_loop_and_beats_scan_matching_alone() {
             "{name}: ATE {graph_ate} m, local {local_ate} m"
         );
         assert_eq!(run.estimate.trajectory.len(), stream.steps.len() + 1);
+        assert_true_closures_are_precise(&stream, &run.graph, &run.estimate.trajectory);
+        let p = check_closures(&stream, &run.graph, &run.estimate.trajectory, 0);
+        assert_eq!(
+            (p.correct, p.evaluated),
+            (counts.closures_accepted, counts.closures_accepted),
+            "{name}: {p:?}"
+        );
+        assert!(p.exceeding.is_empty(), "{name}: {p:?}");
+        assert!(
+            p.checks.iter().all(|c| c.status == ClosureStatus::Kept),
+            "{name}: {p:?}"
+        );
     }
 }
 
@@ -117,6 +207,15 @@ fn a_false_loop_closure_is_retracted_and_the_true_ones_stay() {
         graph.closures()
     );
     let trajectory = graph.estimate().trajectory;
+    assert_true_closures_are_precise(&stream, &graph, &trajectory);
+    let p = check_closures(&stream, &graph, &trajectory, 0);
+    let [exceeding] = p.exceeding[..] else {
+        panic!("one closure above 1 m: {p:?}")
+    };
+    assert!(exceeding.manual, "{exceeding:?}");
+    assert_eq!(exceeding.status, ClosureStatus::Retracted);
+    assert!(exceeding.translation_m > 1.0, "{exceeding:?}");
+    assert_eq!(p.correct, p.evaluated - 1, "{p:?}");
     let error = loop_relations_error(&stream, &trajectory);
     let ate = ate(&stream, &trajectory);
     assert!(error < 0.1, "loop error {error} m");
