@@ -622,6 +622,15 @@ fn laserslam_closes_loops_maps_and_scores_a_simulated_laser_world() {
     }
     assert!(v["peak_memory_bytes"].is_number() || v["peak_memory_bytes"].is_null());
     assert_eq!(v["backend"], "isam2");
+    // The closures checked against the world's true relations: none
+    // above 1 m.
+    let precision = &v["closure_precision"];
+    assert!(precision["evaluated"].is_number(), "{v}");
+    assert_eq!(
+        precision["exceeding"].as_array().map(Vec::len),
+        Some(0),
+        "{v}"
+    );
     assert!(
         v["loop_closures_accepted"].as_u64().expect("closures") > 0,
         "{v}"
@@ -684,6 +693,9 @@ fn laserslam_rejects_bad_settings_and_input_without_writing() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    let out = diptych(&["laserslam", "sim:room", "--closure-tolerance=-1", "--quiet"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--closure-tolerance"));
 }
 
 /// Two cells (noise scales 1 and 2) of four runs of EKF-SLAM and FastSLAM

@@ -2,6 +2,7 @@
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use diptych_core::{Association, AssociationError, Exclusion, Gates, Rule};
+use diptych_eval::ClosurePrecisionSettings;
 use diptych_eval::sweep::Shard;
 use std::path::PathBuf;
 
@@ -232,6 +233,12 @@ pub struct LaserslamArgs {
     /// below this, in [0, 1] (0: never).
     #[arg(long, default_value_t = 1e-3)]
     pub retract_weight: f64,
+    /// Check each accepted loop closure against a relation with one
+    /// endpoint within this of the node's scan time and the other within
+    /// this of the scans of the submap it was matched to (either order),
+    /// s (at least 0).
+    #[arg(long, default_value_t = ClosurePrecisionSettings::default().tolerance_s)]
+    pub closure_tolerance: f64,
     /// Write the map drawn from the optimised nodes here: `<path>.pgm`,
     /// `<path>.yaml` (ROS map_server) and `<path>.png`.
     #[arg(long)]

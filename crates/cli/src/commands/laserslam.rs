@@ -9,6 +9,7 @@ use diptych_datasets::relations::read_relations_file;
 use diptych_datasets::tum::write_trajectory_file;
 use diptych_eval::relations::RelationsScore;
 use diptych_eval::results::TrajectoryScore;
+use diptych_eval::{ClosurePrecision, ClosurePrecisionSettings, graph_closure_precision};
 use diptych_eval::{LaserSlamRun, peak_memory_bytes, run_laser_pose_graph};
 use diptych_laser::{LocalSlamConfig, MatchConfig};
 use diptych_laser_graph::{Backend, LaserPoseGraphConfig};
@@ -62,6 +63,9 @@ struct Report<'a> {
     relations: Option<RelationsScore>,
     /// The relations metric of scan-matching odometry alone.
     local_relations: Option<RelationsScore>,
+    /// The accepted loop closures checked against the relations where they
+    /// overlap.
+    closure_precision: Option<ClosurePrecision>,
     /// ATE of the trajectory against the true poses of a simulated world.
     ate: Option<TrajectoryScore>,
 }
@@ -91,6 +95,11 @@ fn config(args: &LaserslamArgs) -> LaserPoseGraphConfig {
 }
 
 pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
+    if !(args.closure_tolerance.is_finite() && args.closure_tolerance >= 0.0) {
+        return Err(CliError::msg(
+            "--closure-tolerance must be a non-negative number of seconds",
+        ));
+    }
     let data = load_laser(&args.laser)?;
     let stream = &data.stream;
     let name = data.name.as_str();
@@ -118,7 +127,7 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
         estimate,
         times,
         time_s,
-        relations,
+        relations: relations_score,
         local_relations,
         ate,
         loop_closures_retracted,
@@ -136,6 +145,22 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
             &planar_trajectory(times.clone(), &estimate.trajectory),
         )?;
     }
+    let closure_precision = relations
+        .as_deref()
+        .map(|r| {
+            graph_closure_precision(
+                &graph,
+                &times,
+                &estimate.trajectory,
+                r,
+                &ClosurePrecisionSettings {
+                    tolerance_s: args.closure_tolerance,
+                    ..ClosurePrecisionSettings::default()
+                },
+            )
+        })
+        .transpose()
+        .map_err(|e| CliError::msg(format!("{name}: closure precision: {e}")))?;
     let counts = graph.counts();
     let backend_times = graph.times();
     let log_duration_s =
@@ -165,8 +190,9 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
             f64::INFINITY
         },
         peak_memory_bytes: peak_memory_bytes(),
-        relations,
+        relations: relations_score,
         local_relations,
+        closure_precision,
         ate,
     };
     if args.json {
@@ -207,8 +233,54 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
             );
         }
     }
+    if let Some(p) = &report.closure_precision {
+        print_closure_precision(p);
+    }
     if let Some(ate) = &report.ate {
         outln!("  ATE {:.3} m", ate.rmse);
     }
     Ok(())
+}
+
+/// The human summary of the closures checked against the relations.
+fn print_closure_precision(p: &ClosurePrecision) {
+    let s = &p.settings;
+    match (p.precision, p.max_translation_m, p.max_rotation_deg) {
+        (Some(precision), Some(trans), Some(rot)) => outln!(
+            "  closures against the relations (endpoints within {} s of the node and of its submap's scans): {} of {} overlap one, {} of them ({:.1}%) within {} m and {} deg; largest error {:.3} m, {:.2} deg; {} above {} m",
+            s.tolerance_s,
+            p.evaluated,
+            p.closures,
+            p.correct,
+            100.0 * precision,
+            s.correct_translation_m,
+            s.correct_rotation_deg,
+            trans,
+            rot,
+            p.exceeding.len(),
+            s.limit_m
+        ),
+        _ => outln!(
+            "  closures against the relations (endpoints within {} s of the node and of its submap's scans): none of {} overlaps one",
+            s.tolerance_s,
+            p.closures
+        ),
+    }
+    for c in &p.exceeding {
+        outln!(
+            "    closure {} (node {} at {:.2} s, anchor {} at {:.2} s, {}, weight {:.3}): {:.3} m, {:.2} deg against relation line {} ({:.2} s and {:.2} s from the anchor and the node)",
+            c.closure,
+            c.node,
+            c.node_time,
+            c.anchor,
+            c.anchor_time,
+            c.status.name(),
+            c.weight,
+            c.translation_m,
+            c.rotation_deg,
+            c.relation_line,
+            c.anchor_gap_s,
+            c.node_gap_s
+        );
+    }
 }
