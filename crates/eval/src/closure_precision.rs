@@ -51,12 +51,12 @@ use crate::{MetricError, interpolate_se2, relations::relation_error};
 use diptych_datasets::relations::Relation;
 use diptych_geometry::{LieGroup, Se2};
 use diptych_laser_graph::{Closure, ClosureOrigin, LaserPoseGraph};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 /// How closures are matched to relations and judged (see the module
 /// documentation).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ClosurePrecisionSettings {
     /// The largest gap between a relation's endpoint time and the node
     /// times (or the submap's span) it is matched to, s.
@@ -83,7 +83,7 @@ impl Default for ClosurePrecisionSettings {
 }
 
 /// What the back end made of a closure.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ClosureStatus {
     /// In the graph at the end with a kernel weight of at least the
@@ -119,7 +119,7 @@ impl ClosureStatus {
 }
 
 /// One closure checked against the relation it overlaps.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ClosureCheck {
     /// Its index in the graph's closures.
     pub closure: usize,
@@ -153,7 +153,7 @@ pub struct ClosureCheck {
 }
 
 /// The closures of a run checked against the relations.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ClosurePrecision {
     /// The settings used.
     pub settings: ClosurePrecisionSettings,

@@ -17,6 +17,9 @@
 //! metric, as its fields say), seconds.
 
 use crate::EvalError;
+use crate::closure_precision::{
+    ClosurePrecision, ClosurePrecisionSettings, graph_closure_precision,
+};
 use crate::grid_slam::{laser_run_ate, run_grid_fastslam};
 use crate::laser_slam::run_laser_pose_graph;
 use crate::laser_views::{ClosureView, FilterFrame, GraphFrame, GraphRecorder, GridRecorder};
@@ -167,6 +170,9 @@ pub struct LaserComparison {
     pub graph_counts: LaserGraphCounts,
     /// The pose graph's back-end times.
     pub graph_times: BackendTimes,
+    /// Its accepted loop closures checked against the relations they
+    /// overlap (default settings), when relations were given.
+    pub closure_precision: Option<ClosurePrecision>,
     /// The pose graph's final node poses.
     #[serde(skip)]
     pub graph_nodes: Vec<Se2>,
@@ -273,6 +279,17 @@ pub fn compare_laser(
     if let Some(view) = &mut largest_closure {
         view.particles = grid_record.around_closure;
     }
+    let closure_precision = relations
+        .map(|r| {
+            graph_closure_precision(
+                &graph.graph,
+                &times,
+                &graph.estimate.trajectory,
+                r,
+                &ClosurePrecisionSettings::default(),
+            )
+        })
+        .transpose()?;
     let closures = graph
         .graph
         .closures()
@@ -338,6 +355,7 @@ pub fn compare_laser(
         peak_memory_bytes: peak_memory_bytes(),
         graph_counts: graph.graph.counts(),
         graph_times: back_end,
+        closure_precision,
         graph_nodes: graph.graph.node_poses(),
         closures,
         largest_closure,

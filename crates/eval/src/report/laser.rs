@@ -112,6 +112,23 @@ impl LaserComparison {
                 .map_or_else(|| "no relations".into(), |n| format!("{n} relations"))
         );
         out.push_str(&fixed_width(&self.rows()));
+        let c = &self.graph_counts;
+        out.push_str(&format!(
+            "pose graph: {} nodes, {} loop closures accepted, {} retracted",
+            c.nodes, c.closures_accepted, c.closures_retracted
+        ));
+        if let Some(p) = &self.closure_precision {
+            out.push_str(&format!(
+                "; {} overlap a relation, {} of them correct, largest error {}, {} above {} m",
+                p.evaluated,
+                p.correct,
+                p.max_translation_m
+                    .map_or_else(|| "-".into(), |m| format!("{m:.3} m")),
+                p.exceeding.len(),
+                p.settings.limit_m
+            ));
+        }
+        out.push('\n');
         out
     }
 
@@ -227,7 +244,7 @@ pub fn write_laser_report(
     let figures = figure_section(result, stream, &mut files)?;
     let rows = result.rows();
     let body = format!(
-        "<p>{}</p>\n{}<p>Relations errors: mean ± sample standard deviation over the relations; ATE: RMSE after a rigid alignment, where the world gives true poses. Scan matching shares its run with the pose graph: its time is the graph's less the back end's; the pose graph's online estimate is iSAM2's after the last step, before the final batch solve.</p>\n<h2>Maps</h2>\n<div class=\"panels\">\n{panels}</div>\n{}{}",
+        "<p>{}</p>\n{}<p>{}</p>\n<p>Relations errors: mean ± sample standard deviation over the relations; ATE: RMSE after a rigid alignment, where the world gives true poses. Scan matching shares its run with the pose graph: its time is the graph's less the back end's; the pose graph's online estimate is iSAM2's after the last step, before the final batch solve.</p>\n<h2>Maps</h2>\n<div class=\"panels\">\n{panels}</div>\n{}{}",
         escape(
             result
                 .summary_table()
@@ -236,6 +253,7 @@ pub fn write_laser_report(
                 .unwrap_or(&result.source)
         ),
         table(&rows[0], &rows[1..]),
+        escape(result.summary_table().lines().last().unwrap_or_default()),
         figures.html,
         SELFTEST
             .replace("ESTIMATORS", &result.entries.len().to_string())
