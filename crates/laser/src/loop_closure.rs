@@ -2,8 +2,8 @@
 //! window around the pose the back end predicts for it, by the exact
 //! branch-and-bound correlative search over the max-pooled tables
 //! ([`crate::matcher::correlative::search`], equal to the exhaustive
-//! search), then a minimum score, then Gauss-Newton refinement (Hess et
-//! al. 2016, section V).
+//! search) pruned from the start at the minimum score, then Gauss-Newton
+//! refinement (Hess et al. 2016, section V).
 //!
 //! The window is set by the uncertainty of the prediction
 //! ([`LoopClosureConfig::window`]): a `sigmas`-sigma box of the node's
@@ -17,7 +17,7 @@
 
 use crate::error::LaserError;
 use crate::local_slam::{RelativeConstraint, Submap, floored};
-use crate::matcher::{MatchConfig, match_scan_to_map};
+use crate::matcher::{MatchConfig, match_scan_to_map_reaching};
 use diptych_core::LaserScan;
 use diptych_geometry::{LieGroup, Se2};
 use nalgebra::Matrix3;
@@ -144,7 +144,9 @@ pub struct ClosureMatch {
     pub constraint: RelativeConstraint,
     /// The refined pose of the node in the submap's local frame.
     pub local_pose: Se2,
-    /// Correlative score per matched point.
+    /// Correlative score per matched point; `-inf` when no pose in the
+    /// window reaches the minimum (the search stops there: see
+    /// [`crate::matcher::correlative::search_reaching`]).
     pub mean_log_likelihood: f64,
     /// Whether the score reached the minimum.
     pub accepted: bool,
@@ -170,7 +172,13 @@ pub fn search_submap(
         search_theta: window.1,
         ..config.matcher
     };
-    let m = match match_scan_to_map(&submap.grid, scan, initial, &matcher) {
+    let m = match match_scan_to_map_reaching(
+        &submap.grid,
+        scan,
+        initial,
+        &matcher,
+        config.min_mean_log_likelihood,
+    ) {
         Ok(m) => m,
         Err(LaserError::InvalidScan(_)) if scan.problem().is_none() => return Ok(None),
         Err(e) => return Err(e),
@@ -194,7 +202,7 @@ mod tests {
     use crate::local_slam::tests::room_scan;
     use crate::local_slam::{LocalSlam, LocalSlamConfig};
     use crate::matcher::LookupMap;
-    use crate::matcher::correlative::{SearchWindow, search, search_exhaustive};
+    use crate::matcher::correlative::{SearchWindow, search, search_exhaustive, search_reaching};
 
     /// A finished submap of the room from a short exact path, and the
     /// true pose of a later scan in its local frame (the identity start).
@@ -289,6 +297,16 @@ mod tests {
             assert_eq!(fast.score, exhaustive.score, "case {k}");
             assert_eq!(fast.pose, exhaustive.pose, "case {k}");
             assert!(fast.evaluated < exhaustive.evaluated, "case {k}");
+            // Pruned at the best score: the same candidate; above it:
+            // none, after no more work.
+            let reached = search_reaching(&map, &points, &initial, &window, exhaustive.score);
+            assert_eq!(reached.score, exhaustive.score, "case {k}");
+            assert_eq!(reached.pose, exhaustive.pose, "case {k}");
+            let above = exhaustive.score + 1e-3;
+            let missed = search_reaching(&map, &points, &initial, &window, above);
+            assert_eq!(missed.score, f64::NEG_INFINITY, "case {k}");
+            assert_eq!(missed.pose, initial, "case {k}");
+            assert!(missed.evaluated <= fast.evaluated, "case {k}");
         }
     }
 }

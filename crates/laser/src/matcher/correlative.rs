@@ -395,6 +395,22 @@ pub fn search(
     initial: &Se2,
     window: &SearchWindow,
 ) -> Candidate {
+    search_reaching(map, points, initial, window, f64::NEG_INFINITY)
+}
+
+/// [`search`] for a candidate scoring at least `min_score`: blocks whose
+/// bound is below it are pruned from the start (Hess et al. 2016's
+/// minimum score as the initial best), so a window where the scan matches
+/// nowhere ends after its top-level blocks. The result is [`search`]'s
+/// when that reaches `min_score`; otherwise the initial pose with score
+/// `-inf`.
+pub fn search_reaching(
+    map: &LookupMap,
+    points: &[Vector2<f64>],
+    initial: &Se2,
+    window: &SearchWindow,
+    min_score: f64,
+) -> Candidate {
     let rotated = rotated_cells(map, points, initial, window);
     let b = map.bounds();
     let n = window.cells;
@@ -427,28 +443,34 @@ pub fn search(
             let mut nx = -n;
             while nx <= n {
                 evaluated += 1;
-                heap.push(Node {
-                    bound: bound(top, m, nx, ny),
-                    level: top,
-                    m,
-                    nx,
-                    ny,
-                });
+                let bound = bound(top, m, nx, ny);
+                if bound >= min_score {
+                    heap.push(Node {
+                        bound,
+                        level: top,
+                        m,
+                        nx,
+                        ny,
+                    });
+                }
                 nx += side;
             }
             ny += side;
         }
     }
-    let mut best = (f64::NEG_INFINITY, 0, 0, 0);
+    let mut best = (min_score, 0, 0, 0);
+    let mut found = false;
     while let Some(node) = heap.pop() {
         if node.bound < best.0 {
             break;
         }
         if node.level == 0 {
-            let better = node.bound > best.0
+            let better = !found
+                || node.bound > best.0
                 || tie_key(node.m, node.nx, node.ny) < tie_key(best.1, best.2, best.3);
             if better {
                 best = (node.bound, node.m, node.nx, node.ny);
+                found = true;
             }
             continue;
         }
@@ -471,6 +493,13 @@ pub fn search(
                 });
             }
         }
+    }
+    if !found {
+        return Candidate {
+            pose: *initial,
+            score: f64::NEG_INFINITY,
+            evaluated,
+        };
     }
     Candidate {
         pose: candidate_pose(initial, map.resolution(), window, best.1, best.2, best.3),

@@ -16,7 +16,7 @@ use crate::grid::OccupancyGrid;
 use crate::inverse_model::InverseSensorModel;
 use crate::likelihood::{LikelihoodField, strided_points_in_body};
 use crate::window::CellBox;
-use correlative::{SearchWindow, search};
+use correlative::{SearchWindow, search_reaching};
 use diptych_core::LaserScan;
 use diptych_geometry::Se2;
 use nalgebra::{Matrix3, Vector2};
@@ -205,6 +205,7 @@ pub fn match_scan_to_lookup(
         initial,
         &window,
         config,
+        f64::NEG_INFINITY,
     ))
 }
 
@@ -215,8 +216,26 @@ fn match_points(
     initial: &Se2,
     window: &SearchWindow,
     config: &MatchConfig,
+    min_mean_score: f64,
 ) -> MatchResult {
-    let best = search(map, points, initial, window);
+    let min_score = min_mean_score * points.len() as f64;
+    let best = search_reaching(map, points, initial, window, min_score);
+    if best.score == f64::NEG_INFINITY {
+        return MatchResult {
+            pose: *initial,
+            covariance: covariance::covariance_from_information(
+                &Matrix3::zeros(),
+                config.search_xy,
+                config.search_theta,
+                &config.covariance_floor,
+            ),
+            score: f64::NEG_INFINITY,
+            correlative_pose: *initial,
+            correlative_score: f64::NEG_INFINITY,
+            points: points.len(),
+            candidates: best.evaluated,
+        };
+    }
     let refined = refine::refine(
         &map.distance,
         &config.field,
@@ -358,6 +377,33 @@ pub fn match_scan_to_map(
 ) -> Result<MatchResult, LaserError> {
     let map = prepare_for_scan(grid, scan, initial, config)?;
     match_scan_to_lookup(&map, scan, initial, config)
+}
+
+/// [`match_scan_to_map`] for a pose whose correlative score per matched
+/// point is at least `min_mean_score` ([`correlative::search_reaching`]):
+/// the same result when the search reaches it; otherwise the initial pose,
+/// unrefined, with scores of `-inf` and the window as its covariance.
+///
+/// Errors: as [`match_scan_to_map`].
+pub fn match_scan_to_map_reaching(
+    grid: &OccupancyGrid,
+    scan: &LaserScan,
+    initial: &Se2,
+    config: &MatchConfig,
+    min_mean_score: f64,
+) -> Result<MatchResult, LaserError> {
+    let map = prepare_for_scan(grid, scan, initial, config)?;
+    let points = points_of(scan, config)?;
+    let window = window_of(&points, map.resolution(), config)?;
+    Ok(match_points(
+        &map,
+        &points,
+        scan.geometry.range_max,
+        initial,
+        &window,
+        config,
+        min_mean_score,
+    ))
 }
 
 /// Matches `scan` against `reference`: the pose of `scan`'s body in
