@@ -2,13 +2,15 @@
 //! block, odometry noise three times the declared one), scored by the
 //! relations metric against relations from the true poses and by ATE:
 //! it closes the loop (with either back end), beats scan-matching
-//! odometry alone, and a false closure added by hand is retracted while the
-//! true ones stay.
+//! odometry alone, a false closure added by hand is retracted while the
+//! true ones stay, and tracking the scans between nodes puts them nearer
+//! the truth than the raw odometry from their node.
 
 mod corridor;
 
 use corridor::{corridor, loop_relations_error};
 use diptych_core::{OnlineEstimator, Stream};
+use diptych_datasets::laser_simulator::truth_relations;
 use diptych_eval::{ScoreSettings, run_laser_pose_graph, score_estimate};
 use diptych_geometry::Se2;
 use diptych_laser::RelativeConstraint;
@@ -121,4 +123,29 @@ fn a_false_loop_closure_is_retracted_and_the_true_ones_stay() {
     let ate = ate(&stream, &trajectory);
     assert!(error < 0.1, "loop error {error} m");
     assert!(ate < 0.1, "ATE {ate} m");
+}
+
+#[test]
+fn tracked_scans_between_nodes_are_nearer_the_truth_than_odometry() {
+    let stream = corridor(3, 3.0);
+    // Only the relations between consecutive scans: most are between
+    // scans that made no node. Their heading error halves; their
+    // translation error is not smaller (the simulated odometry is good
+    // over one step, a match has centimetres of jitter), the ATE is.
+    let relations = truth_relations(&stream, f64::INFINITY, 0.0);
+    let run = |track_window| {
+        let mut config = LaserPoseGraphConfig::default();
+        config.local.track_window = track_window;
+        let run = run_laser_pose_graph(&stream, config, Some(&relations), |_, _| {}).expect("runs");
+        let ate = ate(&stream, &run.estimate.trajectory);
+        (run.relations.expect("relations"), ate)
+    };
+    let (tracked, tracked_ate) = run(Some([0.05, 0.05]));
+    let (odometry, odometry_ate) = run(None);
+    let (t, o) = (&tracked.abs_rotation_deg, &odometry.abs_rotation_deg);
+    assert!(t.mean < 0.5 * o.mean, "rotation {t:?} against {o:?} deg");
+    assert!(
+        tracked_ate < odometry_ate,
+        "ATE {tracked_ate} m against {odometry_ate} m"
+    );
 }

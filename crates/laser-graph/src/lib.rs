@@ -23,8 +23,11 @@
 //! of the whole graph in `finish`.
 //!
 //! Every step's pose is its node's (the last node at or before the step)
-//! composed with the raw odometry since, as grid FastSLAM interpolates
-//! between processed scans.
+//! composed with the step's pose in the node's frame: the front end's
+//! tracked pose of the step's scan relative to the node's local pose
+//! (`LocalSlamConfig::track_window`), or the last tracked one composed with
+//! the raw odometry since (as grid FastSLAM interpolates between processed
+//! scans) for a step without a tracked scan.
 //!
 //! Frames: node poses are `world_from_body`, the world frame being the
 //! stream's (node 0 starts at the stream's initial pose composed with the
@@ -288,6 +291,10 @@ pub struct LaserPoseGraph {
     odometry: Vec<Se2>,
     /// The last node at or before each trajectory index.
     anchors: Vec<Option<usize>>,
+    /// The pose at each trajectory index in its anchor's body frame: the
+    /// tracked scan's local pose, or the last one's composed with the raw
+    /// odometry since (identity without an anchor).
+    relative: Vec<Se2>,
     counts: LaserGraphCounts,
     times: BackendTimes,
 }
@@ -311,6 +318,7 @@ impl LaserPoseGraph {
             isam: None,
             odometry: Vec::new(),
             anchors: Vec::new(),
+            relative: Vec::new(),
             counts: LaserGraphCounts::default(),
             times: BackendTimes::default(),
         })
@@ -358,7 +366,9 @@ impl LaserPoseGraph {
     }
 
     /// The pose at every step (index 0: the initial pose) from node poses
-    /// `poses`: its node's composed with the raw odometry since.
+    /// `poses`: its node's composed with its pose in the node's frame (see
+    /// the crate docs); before the first node, node 0's composed with the
+    /// raw odometry back to it.
     fn interpolate(&self, poses: &[Se2]) -> Vec<Se2> {
         if self.nodes.is_empty() {
             return self.odometry.clone();
@@ -366,9 +376,10 @@ impl LaserPoseGraph {
         self.anchors
             .iter()
             .zip(&self.odometry)
-            .map(|(anchor, odom)| {
-                let n = anchor.unwrap_or(0);
-                poses[n].compose(&self.nodes[n].odometry.between(odom))
+            .zip(&self.relative)
+            .map(|((anchor, odom), relative)| match anchor {
+                Some(n) => poses[*n].compose(relative),
+                None => poses[0].compose(&self.nodes[0].odometry.between(odom)),
             })
             .collect()
     }
@@ -759,11 +770,18 @@ impl LaserPoseGraph {
         self.counts.scans += usize::from(step.scan.is_some());
         self.odometry.push(odometry);
         let last = self.anchors.last().copied().flatten();
+        let local = self.local.as_ref().expect("started above");
         let Some(node) = node else {
+            let previous = self.relative.last().copied().unwrap_or(Se2::identity());
+            let relative = match (last, local.tracked()) {
+                (Some(n), Some(pose)) => local.poses()[n].between(&pose),
+                (Some(_), None) => previous.compose(&increment),
+                (None, _) => Se2::identity(),
+            };
             self.anchors.push(last);
+            self.relative.push(relative);
             return Ok(());
         };
-        let local = self.local.as_ref().expect("started above");
         self.counts.failed_matches = local.failed_matches();
         self.counts.submaps = local.submaps().len();
         let scan = step.scan.clone().expect("a node has a scan");
@@ -775,6 +793,7 @@ impl LaserPoseGraph {
         }
         self.times.longest_isam2_step_s = self.times.longest_isam2_step_s.max(seconds);
         self.anchors.push(Some(node.index));
+        self.relative.push(Se2::identity());
         Ok(())
     }
 }
@@ -844,6 +863,7 @@ impl OnlineEstimator for LaserPoseGraph {
         };
         self.odometry = vec![stream.initial_pose];
         self.anchors = vec![None];
+        self.relative = vec![Se2::identity()];
         self.counts = LaserGraphCounts::default();
         self.times = BackendTimes::default();
         Ok(())

@@ -19,12 +19,20 @@
 //! submaps share half their scans. Scans are matched against the older
 //! active submap, the more complete one.
 //!
+//! Tracking: a scan that makes no node is, with
+//! [`LocalSlamConfig::track_window`], matched within that small window
+//! from the last node's pose composed with the odometry since, on the
+//! lookup table the last node's match prepared (the same submap, without
+//! the node's own scan: nothing is prepared again), so a back end can
+//! place it relative to its node ([`LocalSlam::tracked`]) instead of by
+//! raw odometry. It stays out of the submaps and the graph.
+//!
 //! Tangent order `[x, y, theta]`, right perturbation; metres, radians.
 
 use crate::error::LaserError;
 use crate::grid::OccupancyGrid;
 use crate::inverse_model::InverseSensorModel;
-use crate::matcher::{MatchConfig, match_scan_to_map};
+use crate::matcher::{LookupMap, MatchConfig, match_scan_to_lookup, prepare_for_scan};
 use crate::motion_filter::MotionFilter;
 use diptych_core::LaserScan;
 use diptych_geometry::{LieGroup, Se2};
@@ -54,6 +62,11 @@ pub struct LocalSlamConfig {
     /// Standard deviations `[m, m, rad]` added in quadrature to the
     /// matcher's covariance of a constraint: see [`RelativeConstraint`].
     pub constraint_floor: [f64; 3],
+    /// Scans that make no node are matched against the last node's
+    /// submap from the odometry prediction within this half-width
+    /// `[m, rad]` (their poses for the trajectory, not nodes); `None`:
+    /// they are not matched.
+    pub track_window: Option<[f64; 2]>,
 }
 
 impl Default for LocalSlamConfig {
@@ -61,7 +74,8 @@ impl Default for LocalSlamConfig {
     /// cells clamped to probabilities 0.1 and 0.9 (Cartographer's bounds)
     /// and beams used up to 30 m; a +-0.3 m, +-0.3 rad match with 3 coarse
     /// levels on the returns within 15 m; a match below -1 per point
-    /// failed; a constraint floor of 2 cm, 2 cm, 0.01 rad.
+    /// failed; a constraint floor of 2 cm, 2 cm, 0.01 rad; the scans
+    /// between nodes tracked within +-5 cm, +-0.05 rad.
     fn default() -> Self {
         Self {
             resolution: 0.05,
@@ -81,6 +95,7 @@ impl Default for LocalSlamConfig {
             },
             min_match_log_likelihood: -1.0,
             constraint_floor: [0.02, 0.02, 0.01],
+            track_window: Some([0.05, 0.05]),
         }
     }
 }
@@ -105,6 +120,11 @@ impl LocalSlamConfig {
         }
         if !self.constraint_floor.iter().all(|v| non_negative(*v)) {
             return fail("constraint_floor must be non-negative");
+        }
+        if let Some(w) = self.track_window
+            && !w.iter().all(|v| v.is_finite() && *v > 0.0)
+        {
+            return fail("track_window must be positive");
         }
         self.inverse_model.validate()?;
         self.matcher.validate()
@@ -173,6 +193,9 @@ pub struct LocalNode {
     pub finished_submaps: Vec<usize>,
 }
 
+/// A match's pose and covariance, `None` for a failed one.
+type Matched = Option<(Se2, Matrix3<f64>)>;
+
 /// The local trajectory builder (see the module docs).
 #[derive(Clone, Debug)]
 pub struct LocalSlam {
@@ -184,6 +207,10 @@ pub struct LocalSlam {
     origin: Se2,
     /// Local poses of the nodes.
     poses: Vec<Se2>,
+    /// The lookup table of the last node's match, for tracking.
+    lookup: Option<LookupMap>,
+    /// The local pose of the scan of the last `add`, if tracked.
+    tracked: Option<Se2>,
     submaps: Vec<Submap>,
     /// Indices of the active submaps, oldest first.
     active: Vec<usize>,
@@ -201,6 +228,8 @@ impl LocalSlam {
             pending: Se2::identity(),
             origin,
             poses: Vec::new(),
+            lookup: None,
+            tracked: None,
             submaps: Vec::new(),
             active: Vec::new(),
             failed_matches: 0,
@@ -227,6 +256,13 @@ impl LocalSlam {
         self.failed_matches
     }
 
+    /// The local pose of the scan given to the last [`LocalSlam::add`]
+    /// if that scan made no node and was tracked (see
+    /// [`LocalSlamConfig::track_window`]).
+    pub fn tracked(&self) -> Option<Se2> {
+        self.tracked
+    }
+
     /// Feeds one step: `odometry` is the motion since the previous call
     /// (`previous_from_now`), `scan` the scan taken at its end, if any.
     /// Returns the node made, if the scan passed the motion filter (the
@@ -244,6 +280,7 @@ impl LocalSlam {
         }
         let Some(scan) = scan else {
             self.advance(odometry);
+            self.tracked = None;
             return Ok(None);
         };
         if let Some(p) = scan.problem() {
@@ -252,15 +289,18 @@ impl LocalSlam {
         let mut filter = self.filter;
         filter.push(odometry);
         if !self.poses.is_empty() && !filter.reached() {
+            let pending = self.pending.compose(odometry);
+            let tracked = self.track(scan, &pending)?;
             self.advance(odometry);
+            self.tracked = tracked;
             return Ok(None);
         }
         let pending = self.pending.compose(odometry);
         let last = self.poses.last().copied().unwrap_or(self.origin);
         let predicted = last.compose(&pending);
-        let matched = match self.active.first() {
-            Some(&s) => self.match_to(&self.submaps[s].grid, scan, &predicted)?,
-            None => None,
+        let (matched, lookup) = match self.active.first() {
+            Some(&s) => self.match_to(s, scan, &predicted)?,
+            None => (None, None),
         };
         let index = self.poses.len();
         let from_previous = (index > 0).then(|| {
@@ -279,6 +319,8 @@ impl LocalSlam {
         let pose = matched.map_or(predicted, |(p, _)| p);
         let finished_submaps = self.insert(index, scan, &pose)?;
         self.poses.push(pose);
+        self.lookup = lookup.filter(|_| self.config.track_window.is_some());
+        self.tracked = None;
         self.pending = Se2::identity();
         self.filter.restart();
         Ok(Some(LocalNode {
@@ -307,21 +349,61 @@ impl LocalSlam {
     }
 
     /// The matched pose and covariance, or `None` if the match failed (no
-    /// return within range of the map, a score below the minimum).
+    /// return within range of the map, a score below the minimum); and
+    /// the lookup table of the match, if one was prepared.
     fn match_to(
         &self,
-        grid: &OccupancyGrid,
+        submap: usize,
         scan: &LaserScan,
         predicted: &Se2,
-    ) -> Result<Option<(Se2, Matrix3<f64>)>, LaserError> {
-        match match_scan_to_map(grid, scan, predicted, &self.config.matcher) {
+    ) -> Result<(Matched, Option<LookupMap>), LaserError> {
+        let grid = &self.submaps[submap].grid;
+        let map = match prepare_for_scan(grid, scan, predicted, &self.config.matcher) {
+            Ok(map) => map,
+            Err(LaserError::InvalidScan(_)) => return Ok((None, None)),
+            Err(e) => return Err(e),
+        };
+        let matched = self.accept(match_scan_to_lookup(
+            &map,
+            scan,
+            predicted,
+            &self.config.matcher,
+        ))?;
+        Ok((matched, Some(map)))
+    }
+
+    /// The pose and covariance of a match scoring at least the minimum.
+    fn accept(
+        &self,
+        result: Result<crate::matcher::MatchResult, LaserError>,
+    ) -> Result<Matched, LaserError> {
+        match result {
             Ok(m) if m.score / m.points as f64 >= self.config.min_match_log_likelihood => {
                 Ok(Some((m.pose, m.covariance)))
             }
-            Ok(_) => Ok(None),
-            Err(LaserError::InvalidScan(_)) => Ok(None),
+            Ok(_) | Err(LaserError::InvalidScan(_)) => Ok(None),
             Err(e) => Err(e),
         }
+    }
+
+    /// The local pose of a scan that made no node, `pending` (odometry)
+    /// after the last node: matched against the last node's lookup table
+    /// within [`LocalSlamConfig::track_window`]; `None` without a window
+    /// or a table, or for a failed match.
+    fn track(&self, scan: &LaserScan, pending: &Se2) -> Result<Option<Se2>, LaserError> {
+        let (Some([xy, theta]), Some(map), Some(last)) =
+            (self.config.track_window, &self.lookup, self.poses.last())
+        else {
+            return Ok(None);
+        };
+        let config = MatchConfig {
+            search_xy: xy,
+            search_theta: theta,
+            ..self.config.matcher
+        };
+        let predicted = last.compose(pending);
+        let matched = self.accept(match_scan_to_lookup(map, scan, &predicted, &config))?;
+        Ok(matched.map(|(pose, _)| pose))
     }
 
     /// Integrates node `index`'s scan into the active submaps (starting a
@@ -468,6 +550,59 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn tracked_scans_between_nodes_are_nearer_the_truth_than_odometry() {
+        let config = LocalSlamConfig {
+            scans_per_submap: 6,
+            ..LocalSlamConfig::default()
+        };
+        let mut slam = LocalSlam::new(config, Se2::identity()).unwrap();
+        let (mut truth, mut odometry_pose) = (Se2::identity(), Se2::identity());
+        let (mut node, mut tracked) = (None, 0);
+        for _ in 0..40 {
+            let step = Se2::new(0.1, 0.0, 0.02);
+            truth = truth.compose(&step);
+            // Odometry 10% long and biased in heading.
+            let odometry = Se2::new(0.11, 0.0, 0.025);
+            odometry_pose = odometry_pose.compose(&odometry);
+            let scan = room_scan(&truth);
+            if let Some(made) = slam.add(&odometry, Some(&scan)).unwrap() {
+                assert_eq!(slam.tracked(), None);
+                node = Some((made.local_pose, truth, odometry_pose));
+                continue;
+            }
+            let (node_pose, node_truth, node_odometry) = node.unwrap();
+            let Some(pose) = slam.tracked() else {
+                // The scans after node 0 have no submap to match yet.
+                assert_eq!(slam.poses().len(), 1);
+                continue;
+            };
+            tracked += 1;
+            let true_rel = node_truth.between(&truth);
+            let err = node_pose.between(&pose).between(&true_rel);
+            let odometry_err = node_odometry.between(&odometry_pose).between(&true_rel);
+            assert!(err.translation.norm() < 0.02, "{err:?}");
+            assert!(err.theta().abs() < 0.005, "{err:?}");
+            assert!(
+                err.theta().abs() < odometry_err.theta().abs(),
+                "{err:?} {odometry_err:?}"
+            );
+        }
+        assert!(tracked > 20, "{tracked} scans tracked");
+        // Without a window nothing is tracked.
+        let config = LocalSlamConfig {
+            track_window: None,
+            ..LocalSlamConfig::default()
+        };
+        let mut slam = LocalSlam::new(config, Se2::identity()).unwrap();
+        for k in 0..10 {
+            let pose = Se2::new(0.1 * k as f64, 0.2, 0.1);
+            slam.add(&Se2::new(0.1, 0.0, 0.0), Some(&room_scan(&pose)))
+                .unwrap();
+            assert_eq!(slam.tracked(), None);
+        }
+    }
+
+    #[test]
     fn bad_input_is_an_error_and_changes_nothing() {
         let mut slam = LocalSlam::new(LocalSlamConfig::default(), Se2::identity()).unwrap();
         let bad = Se2::new(f64::NAN, 0.0, 0.0);
@@ -478,6 +613,11 @@ pub(crate) mod tests {
         assert!(slam.poses().is_empty());
         let config = LocalSlamConfig {
             scans_per_submap: 1,
+            ..LocalSlamConfig::default()
+        };
+        assert!(LocalSlam::new(config, Se2::identity()).is_err());
+        let config = LocalSlamConfig {
+            track_window: Some([0.1, 0.0]),
             ..LocalSlamConfig::default()
         };
         assert!(LocalSlam::new(config, Se2::identity()).is_err());
