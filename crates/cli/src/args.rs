@@ -236,6 +236,9 @@ pub struct LaserslamArgs {
     /// Search for loop closures at every this-many-th node.
     #[arg(long, default_value_t = 1)]
     pub closure_every: usize,
+    /// Finished submaps searched per node, the nearest first.
+    #[arg(long, default_value_t = 2)]
+    pub closure_candidates: usize,
     /// Retract a loop closure whose robust (DCS) weight at a solve falls
     /// below this, in [0, 1] (0: never).
     #[arg(long, default_value_t = 1e-3)]

@@ -86,6 +86,7 @@ fn config(args: &LaserslamArgs) -> LaserPoseGraphConfig {
             ..defaults
         },
         closure_every: args.closure_every,
+        max_candidates: args.closure_candidates,
         retract_weight: args.retract_weight,
         ..LaserPoseGraphConfig::default()
     }
