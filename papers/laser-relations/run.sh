@@ -9,16 +9,18 @@
 # embedded relations) and on every LOG given with its RELATIONS file, once
 # per seed, the pose graph searching for loop closures at every fifth
 # node. Each output line is one JSON object: the log, the seed and the
-# comparison's metrics (every estimator's relations error and time).
+# comparison's metrics (every estimator's relations error and time), the
+# log's path shortened to its file name.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 bin="${DIPTYCH:-target/release/diptych}"
 seeds="${SEEDS:-1 2 3}"
 run() {
-    local name="$1" seed="$2"
+    local name="$1" seed="$2" log="$3"
     shift 2
     local out
     out=$("$bin" compare "$@" --closure-every 5 --seed "$seed" --json --quiet)
+    out="${out//"$log"/$(basename "$log")}"
     echo "{\"log\": \"$name\", \"seed\": $seed, \"result\": $(echo "$out" | tr -d '\n')}"
 }
 for seed in $seeds; do
