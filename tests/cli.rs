@@ -698,6 +698,40 @@ fn laserslam_rejects_bad_settings_and_input_without_writing() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--closure-tolerance"));
 }
 
+#[test]
+fn laser_outputs_are_written_all_or_none() {
+    // The trajectory cannot be written (its directory does not exist), so
+    // neither is the map, although it could be.
+    let map = scratch("all-or-none-map");
+    let tum = scratch("no-such-dir").join("trajectory.tum");
+    for command in ["laserslam", "gridslam"] {
+        let out = diptych(&[
+            command,
+            "sim:room",
+            "--map",
+            map.to_str().expect("utf-8"),
+            "--tum",
+            tum.to_str().expect("utf-8"),
+            "--quiet",
+        ]);
+        assert_eq!(out.status.code(), Some(1), "{command}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains("trajectory.tum"), "{command}: {stderr}");
+        for ext in ["pgm", "yaml", "png"] {
+            assert!(
+                !map.with_extension(ext).exists(),
+                "{command}: .{ext} written"
+            );
+        }
+        let leftovers: Vec<_> = std::fs::read_dir(map.parent().expect("dir"))
+            .expect("lists")
+            .filter_map(Result::ok)
+            .filter(|e| e.file_name().to_string_lossy().contains("partial"))
+            .collect();
+        assert!(leftovers.is_empty(), "{command}: {leftovers:?}");
+    }
+}
+
 /// Two cells (noise scales 1 and 2) of four runs of EKF-SLAM and FastSLAM
 /// 1.0 on the simulated loop.
 const SWEEP_PLAN: &str = "sources = [\"sim:loop\"]

@@ -39,5 +39,7 @@ pub use matcher::{
     match_scan_to_scan, prepare_for_scan, prepare_for_scan_into,
 };
 pub use motion_filter::MotionFilter;
-pub use output::{CellState, MapImage, read_map_server, write_map_server, write_png};
+pub use output::{
+    CellState, MapImage, map_server_files, read_map_server, write_map_server, write_png,
+};
 pub use window::{CellBox, CellWindow};

@@ -172,16 +172,23 @@ pub fn write_map_server(
     grid: &OccupancyGrid,
     base: &Path,
 ) -> Result<(PathBuf, PathBuf), LaserError> {
-    let image = MapImage::from_grid(grid)?;
+    let [(pgm, pgm_bytes), (yaml, yaml_bytes)] =
+        map_server_files(&MapImage::from_grid(grid)?, base);
+    write_whole(&pgm, &pgm_bytes)?;
+    write_whole(&yaml, &yaml_bytes)?;
+    Ok((pgm, yaml))
+}
+
+/// `<base>.pgm` and `<base>.yaml` (ROS `map_server`) of `image`, as paths
+/// and bytes, not written; the YAML names the image by file name.
+pub fn map_server_files(image: &MapImage, base: &Path) -> [(PathBuf, Vec<u8>); 2] {
     let pgm = base.with_extension("pgm");
-    let yaml = base.with_extension("yaml");
     let image_name = pgm
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    write_whole(&pgm, &image.pgm())?;
-    write_whole(&yaml, image.map_server_yaml(&image_name).as_bytes())?;
-    Ok((pgm, yaml))
+    let yaml = image.map_server_yaml(&image_name).into_bytes();
+    [(pgm, image.pgm()), (base.with_extension("yaml"), yaml)]
 }
 
 /// Writes a greyscale PNG of the known part of `grid` (the pixel values of

@@ -3,15 +3,14 @@
 use crate::CliError;
 use crate::args::{GridslamArgs, ProposalChoice};
 use crate::load::load_laser;
-use crate::output::{planar_trajectory, print_json, progress_bar};
+use crate::output::{map_files, planar_trajectory, print_json, progress_bar, write_all_or_none};
 use diptych_datasets::relations::read_relations_file;
-use diptych_datasets::tum::write_trajectory_file;
+use diptych_datasets::tum::write_trajectory;
 use diptych_eval::relations::RelationsScore;
 use diptych_eval::results::TrajectoryScore;
 use diptych_eval::{GridSlamRun, peak_memory_bytes, run_grid_fastslam};
 use diptych_fastslam::{GridFastSlamConfig, Proposal};
 use serde::Serialize;
-use std::path::Path;
 use std::time::Duration;
 
 /// What a run did, how fast and how well.
@@ -69,13 +68,6 @@ fn config(args: &GridslamArgs) -> GridFastSlamConfig {
     }
 }
 
-/// Writes `<base>.pgm`, `<base>.yaml` and `<base>.png` of `grid`.
-pub(crate) fn write_map(grid: &diptych_laser::OccupancyGrid, base: &Path) -> Result<(), CliError> {
-    let fail = |e: diptych_laser::LaserError| CliError::msg(e.to_string());
-    diptych_laser::write_map_server(grid, base).map_err(fail)?;
-    diptych_laser::write_png(grid, &base.with_extension("png")).map_err(fail)
-}
-
 pub fn run(args: &GridslamArgs) -> Result<(), CliError> {
     let data = load_laser(&args.laser)?;
     let stream = &data.stream;
@@ -110,15 +102,17 @@ pub fn run(args: &GridslamArgs) -> Result<(), CliError> {
     let best = filter
         .best()
         .ok_or_else(|| CliError::msg(format!("{name}: no particle")))?;
-    if let Some(base) = &args.map {
-        write_map(&best.map, base)?;
-    }
+    let mut files = match &args.map {
+        Some(base) => map_files(&best.map, base)?,
+        None => Vec::new(),
+    };
     if let Some(path) = &args.tum {
-        write_trajectory_file(
-            path,
-            &planar_trajectory(times.clone(), &estimate.trajectory),
-        )?;
+        files.push((
+            path.clone(),
+            write_trajectory(&planar_trajectory(times.clone(), &estimate.trajectory)).into_bytes(),
+        ));
     }
+    write_all_or_none(&files)?;
     let counts = filter.counts();
     let log_duration_s =
         times.last().copied().unwrap_or(0.0) - times.first().copied().unwrap_or(0.0);

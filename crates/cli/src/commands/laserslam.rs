@@ -1,12 +1,11 @@
 //! `diptych laserslam`: the laser pose graph on a laser log.
 
-use super::gridslam::write_map;
 use crate::CliError;
 use crate::args::{BackendChoice, LaserslamArgs};
 use crate::load::load_laser;
-use crate::output::{planar_trajectory, print_json, progress_bar};
+use crate::output::{map_files, planar_trajectory, print_json, progress_bar, write_all_or_none};
 use diptych_datasets::relations::read_relations_file;
-use diptych_datasets::tum::write_trajectory_file;
+use diptych_datasets::tum::write_trajectory;
 use diptych_eval::relations::RelationsScore;
 use diptych_eval::results::TrajectoryScore;
 use diptych_eval::{ClosurePrecision, ClosurePrecisionSettings, graph_closure_precision};
@@ -136,18 +135,22 @@ pub fn run(args: &LaserslamArgs) -> Result<(), CliError> {
         loop_closures_retracted,
         ..
     } = run;
-    if let Some(base) = &args.map {
-        let grid = graph
-            .render_map()
-            .map_err(|e| CliError::msg(format!("{name}: {e}")))?;
-        write_map(&grid, base)?;
-    }
+    let mut files = match &args.map {
+        Some(base) => {
+            let grid = graph
+                .render_map()
+                .map_err(|e| CliError::msg(format!("{name}: {e}")))?;
+            map_files(&grid, base)?
+        }
+        None => Vec::new(),
+    };
     if let Some(path) = &args.tum {
-        write_trajectory_file(
-            path,
-            &planar_trajectory(times.clone(), &estimate.trajectory),
-        )?;
+        files.push((
+            path.clone(),
+            write_trajectory(&planar_trajectory(times.clone(), &estimate.trajectory)).into_bytes(),
+        ));
     }
+    write_all_or_none(&files)?;
     let closure_precision = relations
         .as_deref()
         .map(|r| {

@@ -3,8 +3,8 @@
 
 use crate::CliError;
 use crate::args::MapArgs;
-use crate::commands::gridslam::write_map;
 use crate::load::load_laser;
+use crate::output::{map_files, write_all_or_none};
 use diptych_datasets::relations::read_planar_trajectory_file;
 use diptych_eval::interpolate_se2;
 use diptych_geometry::Se2;
@@ -45,7 +45,7 @@ pub fn run(args: &MapArgs) -> Result<(), CliError> {
             .map_err(|e| CliError::msg(format!("{}: {e}", data.name)))?;
         mapped += 1;
     }
-    write_map(&grid, &args.output)?;
+    write_all_or_none(&map_files(&grid, &args.output)?)?;
     outln!(
         "{mapped} scans of {} mapped at {} m into {}.pgm/.yaml/.png",
         data.name,

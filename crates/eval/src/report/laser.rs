@@ -23,7 +23,7 @@ use crate::EvalError;
 use crate::laser_compare::{LaserComparison, LaserEstimator};
 use crate::relations::RelationsScore;
 use diptych_core::Stream;
-use diptych_laser::{MapImage, OccupancyGrid};
+use diptych_laser::{MapImage, OccupancyGrid, map_server_files};
 use std::path::Path;
 
 /// Report files: `(name, bytes)`.
@@ -173,15 +173,11 @@ fn map_files(name: &str, grid: &OccupancyGrid) -> Result<(Files, Vec<u8>), EvalE
     };
     let image = MapImage::from_grid(grid).map_err(|e| fail(e.to_string()))?;
     let png = image.png().map_err(|e| fail(e.to_string()))?;
-    let pgm = format!("{name}.pgm");
-    let files = vec![
-        (
-            format!("{name}.yaml"),
-            image.map_server_yaml(&pgm).into_bytes(),
-        ),
-        (pgm, image.pgm()),
-        (format!("{name}.png"), png.clone()),
-    ];
+    let mut files: Files = map_server_files(&image, Path::new(name))
+        .into_iter()
+        .map(|(path, bytes)| (path.to_string_lossy().into_owned(), bytes))
+        .collect();
+    files.push((format!("{name}.png"), png.clone()));
     Ok((files, png))
 }
 
