@@ -416,6 +416,7 @@ fn nearest_overlap(
 mod tests {
     use super::*;
     use diptych_laser::RelativeConstraint;
+    use diptych_laser_graph::NodeBelief;
     use nalgebra::Matrix3;
 
     fn relation(line: usize, t1: f64, t2: f64, delta: Se2) -> Relation {
@@ -439,6 +440,10 @@ mod tests {
             weight: 1.0,
             absorbed: true,
             retracted: false,
+            prior: NodeBelief {
+                pose: Se2::identity(),
+                covariance: None,
+            },
         }
     }
 
