@@ -225,23 +225,7 @@ pub fn closure_precision(
             "closure precision settings must be finite and non-negative",
         ));
     }
-    if times.iter().any(|t| !t.is_finite()) {
-        return Err(MetricError::NonFinite("pose time"));
-    }
-    if trajectory
-        .iter()
-        .any(|p| !p.to_vector().iter().all(|v| v.is_finite()))
-    {
-        return Err(MetricError::NonFinite("pose"));
-    }
-    if relations.iter().any(|r| {
-        !(r.t1.is_finite() && r.t2.is_finite() && r.delta.to_vector().iter().all(|v| v.is_finite()))
-    }) {
-        return Err(MetricError::NonFinite("relation"));
-    }
-    if times.windows(2).any(|w| w[1] < w[0]) {
-        return Err(MetricError::InvalidArgument("pose times must not decrease"));
-    }
+    crate::relations::check_inputs(times, trajectory, relations)?;
     let pose_index = |node: usize| {
         node_steps
             .get(node)

@@ -22,14 +22,13 @@ use crate::laser_compare::{LaserComparison, LaserEstimator};
 use crate::laser_views::ParticlePaths;
 use crate::plots::encode_png;
 use crate::plots::{
-    DrawResult, Figure, ellipse_points, equal_ranges, estimator_color, positive_range,
-    register_embedded_font, render, text,
+    Chart, DrawResult, Figure, draw_legend, ellipse_points, equal_ranges, estimator_color,
+    map_chart, positive_range, register_embedded_font, render, text,
 };
 use diptych_core::Stream;
 use diptych_geometry::Se2;
 use nalgebra::Vector2;
 use plotters::coord::Shift;
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::ops::Range;
 
@@ -131,41 +130,6 @@ pub fn laser_figures(result: &LaserComparison, stream: &Stream) -> Result<Vec<Fi
     Ok(out)
 }
 
-type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
-
-fn legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> DrawResult {
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(text)
-}
-
-fn map_chart<'a, DB: DrawingBackend>(
-    area: &'a DrawingArea<DB, Shift>,
-    caption: &str,
-    points: &[Vector2<f64>],
-    size: (f64, f64),
-) -> Result<Chart<'a, DB>, String> {
-    let (xr, yr) = equal_ranges(points, size.0, size.1);
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(50)
-        .build_cartesian_2d(xr, yr)
-        .map_err(text)?;
-    chart
-        .configure_mesh()
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .light_line_style(WHITE)
-        .draw()
-        .map_err(text)?;
-    Ok(chart)
-}
-
 fn true_path(stream: &Stream) -> Vec<Vector2<f64>> {
     stream.truth.as_ref().map_or_else(Vec::new, |t| {
         t.poses.iter().flatten().map(|p| p.translation).collect()
@@ -210,7 +174,7 @@ fn draw_trajectories<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    legend(&mut chart)
+    draw_legend(&mut chart)
 }
 
 fn draw_pose_graph<DB: DrawingBackend>(
@@ -265,7 +229,7 @@ fn draw_pose_graph<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 20, y)], edge_color.stroke_width(2))
             });
     }
-    legend(&mut chart)
+    draw_legend(&mut chart)
 }
 
 /// The polylines of `path` inside `x` and `y`: a path leaving the view is
@@ -541,12 +505,7 @@ fn draw_time_per_scan<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(text)
+    draw_legend(&mut chart)
 }
 
 /// Each scan's time (its step's and those since the previous scan's), ms,

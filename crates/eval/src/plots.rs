@@ -11,7 +11,8 @@ use crate::estimators::EstimatorKind;
 use crate::results::{ComparisonResult, OnlineState, ParticleFrame, RunRecord};
 use diptych_geometry::Se2;
 use nalgebra::{Matrix2, Matrix3, Vector2};
-use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use std::ops::Range;
@@ -57,6 +58,21 @@ pub fn estimator_hex(kind: EstimatorKind) -> String {
 }
 
 pub(crate) type DrawResult = Result<(), String>;
+
+/// A chart of the world frame in metres.
+pub(crate) type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Draws the series labels of `chart` (the legend) in every figure's style.
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(text)
+}
 
 pub(crate) fn text(e: impl std::fmt::Display) -> String {
     e.to_string()
@@ -205,6 +221,32 @@ pub(crate) fn equal_ranges(
     (centre.x - hx..centre.x + hx, centre.y - hy..centre.y + hy)
 }
 
+/// A chart of the world frame over `points` (equal metres per pixel on a
+/// `size` plot), its mesh and axis labels drawn.
+pub(crate) fn map_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    points: &[Vector2<f64>],
+    size: (f64, f64),
+) -> Result<Chart<'a, DB>, String> {
+    let (xr, yr) = equal_ranges(points, size.0, size.1);
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(xr, yr)
+        .map_err(text)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .light_line_style(WHITE)
+        .draw()
+        .map_err(text)?;
+    Ok(chart)
+}
+
 fn true_positions(result: &ComparisonResult) -> Vec<Vector2<f64>> {
     result.truth.as_ref().map_or_else(Vec::new, |t| {
         t.poses.iter().flatten().map(|p| p.translation).collect()
@@ -233,24 +275,12 @@ fn draw_trajectories<DB: DrawingBackend>(
     for r in run0(result) {
         all.extend(r.trajectory.iter().map(|p| p.translation));
     }
-    let (xr, yr) = equal_ranges(&all, 820.0, 620.0);
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!("Trajectories: {}", result.source),
-            ("sans-serif", 20),
-        )
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(50)
-        .build_cartesian_2d(xr, yr)
-        .map_err(text)?;
-    chart
-        .configure_mesh()
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .light_line_style(WHITE)
-        .draw()
-        .map_err(text)?;
+    let mut chart = map_chart(
+        area,
+        &format!("Trajectories: {}", result.source),
+        &all,
+        (820.0, 620.0),
+    )?;
     if !landmarks.is_empty() {
         chart
             .draw_series(
@@ -295,12 +325,7 @@ fn draw_trajectories<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(text)
+    draw_legend(&mut chart)
 }
 
 /// Mean over runs of a per-pose series.
@@ -388,12 +413,7 @@ fn draw_error_over_time<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(text)
+    draw_legend(&mut chart)
 }
 
 fn draw_nees<DB: DrawingBackend>(
@@ -447,12 +467,7 @@ fn draw_nees<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(text)
+    draw_legend(&mut chart)
 }
 
 fn draw_step_time<DB: DrawingBackend>(
@@ -495,12 +510,7 @@ fn draw_step_time<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(text)
+    draw_legend(&mut chart)
 }
 
 /// The chi-square(2) 0.95 quantile: the squared Mahalanobis radius of a
@@ -661,12 +671,7 @@ fn draw_loop_closure<DB: DrawingBackend>(
                 .label("true pose")
                 .legend(|(x, y)| TriangleMarker::new((x + 10, y), 5, BLACK.filled()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(text)?;
+        draw_legend(&mut chart)?;
     }
     Ok(())
 }

@@ -104,23 +104,7 @@ pub fn relations_score(
             found: relations.len(),
         });
     }
-    if times.iter().any(|t| !t.is_finite()) {
-        return Err(MetricError::NonFinite("pose time"));
-    }
-    if trajectory
-        .iter()
-        .any(|p| !p.to_vector().iter().all(|v| v.is_finite()))
-    {
-        return Err(MetricError::NonFinite("pose"));
-    }
-    if relations.iter().any(|r| {
-        !(r.t1.is_finite() && r.t2.is_finite() && r.delta.to_vector().iter().all(|v| v.is_finite()))
-    }) {
-        return Err(MetricError::NonFinite("relation"));
-    }
-    if times.windows(2).any(|w| w[1] < w[0]) {
-        return Err(MetricError::InvalidArgument("pose times must not decrease"));
-    }
+    check_inputs(times, trajectory, relations)?;
     let (first, last) = (times[0], times[times.len() - 1]);
     let mut clamped_lookups = 0;
     let mut pose_at = |t: f64| {
@@ -148,6 +132,33 @@ pub fn relations_score(
         squared_rotation_deg2: MeanStd::of(&squared(&rotation_deg)),
         clamped_lookups,
     })
+}
+
+/// The checks every scoring against relations makes of its inputs: finite
+/// pose times that do not decrease, finite poses and finite relations.
+pub(crate) fn check_inputs(
+    times: &[f64],
+    trajectory: &[Se2],
+    relations: &[Relation],
+) -> Result<(), MetricError> {
+    if times.iter().any(|t| !t.is_finite()) {
+        return Err(MetricError::NonFinite("pose time"));
+    }
+    if trajectory
+        .iter()
+        .any(|p| !p.to_vector().iter().all(|v| v.is_finite()))
+    {
+        return Err(MetricError::NonFinite("pose"));
+    }
+    if relations.iter().any(|r| {
+        !(r.t1.is_finite() && r.t2.is_finite() && r.delta.to_vector().iter().all(|v| v.is_finite()))
+    }) {
+        return Err(MetricError::NonFinite("relation"));
+    }
+    if times.windows(2).any(|w| w[1] < w[0]) {
+        return Err(MetricError::InvalidArgument("pose times must not decrease"));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
