@@ -12,7 +12,8 @@
 //! particle paths around the pose graph's largest loop closure beside the
 //! node's marginal ellipse, the relations error and time per scan of each
 //! estimator and a step slider; the metrics as JSON and CSV, TUM
-//! trajectories and the maps for ROS `map_server`. It prints the table.
+//! trajectories and the maps for ROS `map_server`. It prints the table
+//! and the largest loop closure.
 //!
 //! The pose graph searches for closures at every fifth node (as
 //! `diptych compare intel --closure-every 5`), which keeps it well above
@@ -49,11 +50,6 @@ fn main() -> Result<(), Error> {
     let result = compare_laser(&log.name, &log.stream, &config, log.relations.as_deref())?;
     write_laser_report(&result, &log.stream, &dir)?;
     println!("{}", result.summary_table().trim_end());
-    let counts = result.graph_counts;
-    println!(
-        "pose graph: {} nodes, {} closures accepted, {} retracted",
-        counts.nodes, counts.closures_accepted, counts.closures_retracted
-    );
     if let Some(closure) = &result.largest_closure {
         println!(
             "largest loop closure: step {} (node {}), moving the node {:.3} m",
