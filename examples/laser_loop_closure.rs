@@ -23,6 +23,7 @@
 
 use diptych::datasets::laser_source::{LaserSourceOptions, open_laser};
 use diptych::eval::{LaserCompareConfig, compare_laser, write_laser_report};
+use diptych::fastslam::GridFastSlamConfig;
 use diptych::laser_graph::LaserPoseGraphConfig;
 use std::path::PathBuf;
 
@@ -34,12 +35,17 @@ fn main() -> Result<(), Error> {
         .map_or_else(|| PathBuf::from("out/intel"), PathBuf::from);
     let log = open_laser("intel", &LaserSourceOptions::default())?;
     let defaults = LaserCompareConfig::default();
+    // As `diptych compare intel --closure-every 5`: grid FastSLAM's seed
+    // is the command's default, 1.
     let config = LaserCompareConfig {
+        grid: GridFastSlamConfig {
+            seed: 1,
+            ..defaults.grid
+        },
         graph: LaserPoseGraphConfig {
             closure_every: 5,
             ..defaults.graph
         },
-        ..defaults
     };
     eprintln!(
         "intel: {} scans, {} relations; grid FastSLAM ({} particles) and the pose graph",
