@@ -307,7 +307,8 @@ fn candidate_pose(initial: &Se2, res: f64, window: &SearchWindow, m: i32, nx: i3
 
 /// The best candidate of the window by scoring every fine candidate (the
 /// reference that [`search`] equals). Ties go to the candidate nearest the
-/// initial pose ([`tie_key`]).
+/// initial pose: fewer angular steps, then fewer translation steps, then
+/// the smaller `(m, ny, nx)`.
 pub fn search_exhaustive(
     map: &LookupMap,
     points: &[Vector2<f64>],
