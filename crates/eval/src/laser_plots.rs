@@ -23,7 +23,7 @@ use crate::laser_views::ParticlePaths;
 use crate::plots::encode_png;
 use crate::plots::{
     Chart, DrawResult, Figure, draw_legend, ellipse_points, equal_ranges, estimator_color,
-    map_chart, positive_range, register_embedded_font, render, text,
+    legend_line, map_chart, positive_range, register_embedded_font, render, text,
 };
 use diptych_core::Stream;
 use diptych_geometry::Se2;
@@ -161,7 +161,7 @@ fn draw_trajectories<DB: DrawingBackend>(
             .draw_series([path_element(&truth, BLACK.stroke_width(2))])
             .map_err(text)?
             .label("truth")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            .legend(legend_line(BLACK.stroke_width(2)));
     }
     for e in &result.entries {
         let color = laser_color(e.estimator);
@@ -170,9 +170,7 @@ fn draw_trajectories<DB: DrawingBackend>(
             .draw_series([path_element(&points, color.stroke_width(1))])
             .map_err(text)?
             .label(e.estimator.name())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+            .legend(legend_line(color.stroke_width(2)));
     }
     draw_legend(&mut chart)
 }
@@ -193,7 +191,7 @@ fn draw_pose_graph<DB: DrawingBackend>(
         .draw_series([path_element(&nodes, color.stroke_width(1))])
         .map_err(text)?
         .label("nodes (final solution)")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        .legend(legend_line(color.stroke_width(2)));
     let min_weight = result.config.graph.min_weight;
     for (label, edge_color, pick) in [
         ("kept closures", KEPT, 0),
@@ -225,9 +223,7 @@ fn draw_pose_graph<DB: DrawingBackend>(
             .draw_series(edges)
             .map_err(text)?
             .label(label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], edge_color.stroke_width(2))
-            });
+            .legend(legend_line(edge_color.stroke_width(2)));
     }
     draw_legend(&mut chart)
 }
@@ -319,18 +315,14 @@ fn draw_loop_closure<DB: DrawingBackend>(
             .draw_series(pieces)
             .map_err(text)?
             .label("pose graph nodes (iSAM2)")
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
-            });
+            .legend(legend_line(color.stroke_width(3)));
         draw_particle_paths(&mut chart, cloud, &xr, &yr)?;
         if !ellipse.is_empty() {
             chart
                 .draw_series([path_element(&ellipse, BLACK.stroke_width(2))])
                 .map_err(text)?
                 .label(format!("node {} 95% ellipse", view.node))
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2))
-                });
+                .legend(legend_line(BLACK.stroke_width(2)));
         }
         let at = belief.pose.translation;
         chart
@@ -377,7 +369,7 @@ fn draw_particle_paths<'a, DB: DrawingBackend + 'a>(
             "grid FastSLAM: {} particle paths",
             cloud.paths.len()
         ))
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        .legend(legend_line(color.stroke_width(2)));
     let ends: Vec<Se2> = cloud
         .paths
         .iter()
@@ -501,9 +493,7 @@ fn draw_time_per_scan<DB: DrawingBackend>(
             ))
             .map_err(text)?
             .label(estimator.name())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+            .legend(legend_line(color.stroke_width(2)));
     }
     draw_legend(&mut chart)
 }

@@ -15,6 +15,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
+use plotters_backend::BackendCoord;
 use std::ops::Range;
 use std::sync::OnceLock;
 
@@ -72,6 +73,11 @@ pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .border_style(BLACK)
         .draw()
         .map_err(text)
+}
+
+/// A legend entry's marker: a 20-pixel line in `style`.
+pub(crate) fn legend_line(style: ShapeStyle) -> impl Fn(BackendCoord) -> PathElement<BackendCoord> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style)
 }
 
 pub(crate) fn text(e: impl std::fmt::Display) -> String {
@@ -310,7 +316,7 @@ fn draw_trajectories<DB: DrawingBackend>(
             ))
             .map_err(text)?
             .label("truth")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            .legend(legend_line(BLACK.stroke_width(2)));
     }
     for r in run0(result) {
         let color = estimator_color(r.estimator);
@@ -321,9 +327,7 @@ fn draw_trajectories<DB: DrawingBackend>(
             ))
             .map_err(text)?
             .label(r.estimator.name())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+            .legend(legend_line(color.stroke_width(2)));
     }
     draw_legend(&mut chart)
 }
@@ -409,9 +413,7 @@ fn draw_error_over_time<DB: DrawingBackend>(
             .draw_series(LineSeries::new(points, color.stroke_width(2)))
             .map_err(text)?
             .label(kind.name())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+            .legend(legend_line(color.stroke_width(2)));
     }
     draw_legend(&mut chart)
 }
@@ -463,9 +465,7 @@ fn draw_nees<DB: DrawingBackend>(
             .draw_series(LineSeries::new(points, color.stroke_width(2)))
             .map_err(text)?
             .label(n.estimator.name())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+            .legend(legend_line(color.stroke_width(2)));
     }
     draw_legend(&mut chart)
 }
@@ -506,9 +506,7 @@ fn draw_step_time<DB: DrawingBackend>(
             .draw_series(LineSeries::new(points, color.stroke_width(1)))
             .map_err(text)?
             .label(r.estimator.name())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+            .legend(legend_line(color.stroke_width(2)));
     }
     draw_legend(&mut chart)
 }
@@ -616,23 +614,12 @@ fn draw_loop_closure<DB: DrawingBackend>(
             frame.particles.iter().map(|p| p.pose.translation).collect();
         points.extend(ellipse.iter().copied());
         points.extend(truth.map(|t| t.translation));
-        let (xr, yr) = equal_ranges(&points, 420.0, 380.0);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                format!("step {k} ({label} the loop closure)"),
-                ("sans-serif", 16),
-            )
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(50)
-            .build_cartesian_2d(xr, yr)
-            .map_err(text)?;
-        chart
-            .configure_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .draw()
-            .map_err(text)?;
+        let mut chart = map_chart(
+            panel,
+            &format!("step {k} ({label} the loop closure)"),
+            &points,
+            (420.0, 380.0),
+        )?;
         let pf = estimator_color(view.particles.estimator);
         chart
             .draw_series(
@@ -653,9 +640,7 @@ fn draw_loop_closure<DB: DrawingBackend>(
                 ))
                 .map_err(text)?
                 .label(format!("{} 95% ellipse", record.estimator))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .legend(legend_line(color.stroke_width(2)));
             chart
                 .draw_series([Cross::new(
                     (state.mean.x(), state.mean.y()),
